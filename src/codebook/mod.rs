@@ -1,0 +1,1 @@
+//! Codebook: GED embedding, PCA, k-means (filled in by the codebook work).

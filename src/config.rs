@@ -1,0 +1,580 @@
+//! Configuration: the raw TOML structure (every key documented in `config/default.toml`), the
+//! `--set key=value` overrides, and validation that reports every problem at once.
+//!
+//! Stages receive their own section (`StrainSettings`, `LabelSettings`, ...) explicitly; nothing reads
+//! configuration globally. This module does no I/O beyond [`Config::load`] reading the named file.
+
+use std::fmt;
+use std::path::Path;
+
+use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+/// A configuration problem. `Invalid` lists every problem found, one per line.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ConfigError {
+    /// The file could not be read.
+    #[error("cannot read config {path}: {reason}")]
+    Read {
+        /// File path.
+        path: String,
+        /// OS error text.
+        reason: String,
+    },
+    /// TOML syntax or an unknown key or a value of the wrong type.
+    #[error("config {origin}: {reason}")]
+    Parse {
+        /// File path or `--set`.
+        origin: String,
+        /// Parser message (names the key).
+        reason: String,
+    },
+    /// A `--set` argument is not `key=value`.
+    #[error("--set {0:?}: expected key=value with a dotted key, e.g. segments.max_lag=unlimited")]
+    BadOverride(String),
+    /// Values that parse but make no sense, all of them.
+    #[error("invalid configuration:\n  {}", .0.join("\n  "))]
+    Invalid(Vec<String>),
+}
+
+/// How σ (the width of the strain kernel) is chosen. See DESIGN §2.3.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum SigmaPolicy {
+    /// Mean over every triangle of every frame of the sequence (the paper; batch only).
+    Global,
+    /// Mean over all frames seen so far, the current one included.
+    Running,
+    /// Mean over the last `W` frames.
+    Window(usize),
+    /// A fixed σ.
+    Fixed(f64),
+}
+
+impl fmt::Display for SigmaPolicy {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            SigmaPolicy::Global => write!(f, "global"),
+            SigmaPolicy::Running => write!(f, "running"),
+            SigmaPolicy::Window(w) => write!(f, "window={w}"),
+            SigmaPolicy::Fixed(x) => write!(f, "fixed={x}"),
+        }
+    }
+}
+
+impl std::str::FromStr for SigmaPolicy {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        let s = s.trim();
+        let bad = || format!("labels.sigma {s:?}: expected \"global\", \"running\", \"window=W\" or \"fixed=x\"");
+        match s {
+            "global" => return Ok(SigmaPolicy::Global),
+            "running" => return Ok(SigmaPolicy::Running),
+            _ => {}
+        }
+        let (k, v) = s.split_once(['=', ':']).ok_or_else(bad)?;
+        match k.trim() {
+            "window" => v.trim().parse().map(SigmaPolicy::Window).map_err(|_| bad()),
+            "fixed" => v.trim().parse().map(SigmaPolicy::Fixed).map_err(|_| bad()),
+            _ => Err(bad()),
+        }
+    }
+}
+
+impl Serialize for SigmaPolicy {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(&self.to_string())
+    }
+}
+
+impl<'de> Deserialize<'de> for SigmaPolicy {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        #[derive(Deserialize)]
+        #[serde(deny_unknown_fields)]
+        struct Window {
+            window: usize,
+        }
+        #[derive(Deserialize)]
+        #[serde(deny_unknown_fields)]
+        struct Fixed {
+            fixed: f64,
+        }
+        #[derive(Deserialize)]
+        #[serde(untagged)]
+        enum Raw {
+            Text(String),
+            Window(Window),
+            Fixed(Fixed),
+        }
+        match Raw::deserialize(d)? {
+            Raw::Text(s) => s.parse().map_err(serde::de::Error::custom),
+            Raw::Window(w) => Ok(SigmaPolicy::Window(w.window)),
+            Raw::Fixed(f) => Ok(SigmaPolicy::Fixed(f.fixed)),
+        }
+    }
+}
+
+/// The emission watermark of key frames: a number of frames, or unlimited (the paper's batch definition).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MaxLag {
+    /// Emit at the latest this many frames after the key frame.
+    Frames(u64),
+    /// Wait until every segment active at the key frame has ended.
+    Unlimited,
+}
+
+impl MaxLag {
+    /// The lag in frames, `u64::MAX` when unlimited.
+    pub fn frames(self) -> u64 {
+        match self {
+            MaxLag::Frames(n) => n,
+            MaxLag::Unlimited => u64::MAX,
+        }
+    }
+}
+
+impl Serialize for MaxLag {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match self {
+            MaxLag::Frames(n) => s.serialize_u64(*n),
+            MaxLag::Unlimited => s.serialize_str("unlimited"),
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for MaxLag {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        #[derive(Deserialize)]
+        #[serde(untagged)]
+        enum Raw {
+            N(u64),
+            S(String),
+        }
+        match Raw::deserialize(d)? {
+            Raw::N(n) => Ok(MaxLag::Frames(n)),
+            Raw::S(s) if s == "unlimited" => Ok(MaxLag::Unlimited),
+            Raw::S(s) => s.parse().map(MaxLag::Frames).map_err(|_| {
+                serde::de::Error::custom(format!("max_lag {s:?}: expected a frame count or \"unlimited\""))
+            }),
+        }
+    }
+}
+
+/// What to do with a frame that fails to read or does not fit the topology.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum OnError {
+    /// Report it as an event and go on with the next frame.
+    Skip,
+    /// Report it and stop the stream (everything already emitted stays emitted).
+    Stop,
+}
+
+/// `[input]`: how frames are read.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct InputSettings {
+    /// Frame rate used for time stamps when the files carry none (seconds = index / fps).
+    pub fps: f64,
+    /// `skip` or `stop` on a bad frame.
+    pub on_error: OnError,
+}
+
+impl Default for InputSettings {
+    fn default() -> Self {
+        Self { fps: 30.0, on_error: OnError::Skip }
+    }
+}
+
+/// `[resample]`: optional resampling to a fixed rate.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ResampleSettings {
+    /// Target frame rate; 0 turns resampling off.
+    pub fps: f64,
+}
+
+impl Default for ResampleSettings {
+    fn default() -> Self {
+        Self { fps: 0.0 }
+    }
+}
+
+/// `[strain]`: the strain kernel.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct StrainSettings {
+    /// Excess strain above this (or not finite) is replaced by it and counted.
+    pub cap: f64,
+}
+
+impl Default for StrainSettings {
+    fn default() -> Self {
+        Self { cap: 1e3 }
+    }
+}
+
+/// `[labels]`: deformed/rigid labelling.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LabelSettings {
+    /// σ policy: `global`, `running`, `window=W`, `fixed=x`.
+    pub sigma: SigmaPolicy,
+    /// σ = sigma_scale · mean(e) (the paper's 2).
+    pub sigma_scale: f64,
+    /// Threshold τ on the normalised strain; deformed iff exp(-½(e/σ)²) < τ.
+    pub tau: f64,
+    /// Floor of σ for the mean-based policies.
+    pub min_sigma: f64,
+    /// Rounds of 1-ring smoothing of strain over edge-adjacent triangles before labelling (0 = off).
+    pub smoothing: u32,
+}
+
+impl Default for LabelSettings {
+    fn default() -> Self {
+        Self { sigma: SigmaPolicy::Running, sigma_scale: 2.0, tau: 0.5, min_sigma: 1e-4, smoothing: 0 }
+    }
+}
+
+/// `[segments]`: spatio-temporal segments and key frames.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SegmentSettings {
+    /// Noise floor on the extent, as a fraction of the mesh's triangles.
+    pub min_triangles: f64,
+    /// Noise floor on the interval, in frames.
+    pub min_frames: u64,
+    /// Emission watermark of key frames.
+    pub max_lag: MaxLag,
+}
+
+impl Default for SegmentSettings {
+    fn default() -> Self {
+        Self { min_triangles: 0.005, min_frames: 2, max_lag: MaxLag::Frames(32) }
+    }
+}
+
+impl SegmentSettings {
+    /// The paper's rule exactly: no noise floor, unlimited lag.
+    pub fn paper() -> Self {
+        Self { min_triangles: 0.0, min_frames: 1, max_lag: MaxLag::Unlimited }
+    }
+
+    /// The extent floor in triangles for a mesh of `n` triangles (at least 1).
+    pub fn min_triangles_for(&self, n: usize) -> usize {
+        ((self.min_triangles * n as f64).ceil() as usize).max(1)
+    }
+}
+
+/// `[ged]`: graph edit distance.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GedSettings {
+    /// `exact`, `bipartite` or `auto` (exact when both graphs have at most `exact_max_nodes` nodes).
+    pub method: String,
+    /// Size limit of `auto`'s exact method.
+    pub exact_max_nodes: usize,
+    /// Substitution cost between a deformed and a rigid node (0 = purely structural).
+    pub relabel_cost: f64,
+    /// `none` or `size` (divide by |V1|+|V2|+|E1|+|E2|).
+    pub normalize: String,
+    /// Refinement of the bipartite path: `none`, `ipfp` or `swap`.
+    pub refine: String,
+}
+
+impl Default for GedSettings {
+    fn default() -> Self {
+        Self {
+            method: "auto".into(),
+            exact_max_nodes: 8,
+            relabel_cost: 1.0,
+            normalize: "none".into(),
+            refine: "none".into(),
+        }
+    }
+}
+
+/// `[codebook]`: embedding, PCA and k-means.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CodebookSettings {
+    /// Number of prototypes chosen by farthest-point selection; 0 = every training graph (the paper).
+    pub prototypes: usize,
+    /// Keep the fewest principal components explaining this share of the variance.
+    pub pca_variance: f64,
+    /// Keep exactly this many components instead (0 = use `pca_variance`).
+    pub pca_components: usize,
+    /// Number of clusters K.
+    pub k: usize,
+    /// k-means restarts (the best inertia wins).
+    pub restarts: usize,
+    /// Seed of k-means++ and prototype selection.
+    pub seed: u64,
+    /// Batch similarity: `library` (one codebook) or `pairwise` (one per pair).
+    pub mode: String,
+}
+
+impl Default for CodebookSettings {
+    fn default() -> Self {
+        Self {
+            prototypes: 0,
+            pca_variance: 0.95,
+            pca_components: 0,
+            k: 6,
+            restarts: 8,
+            seed: 1,
+            mode: "library".into(),
+        }
+    }
+}
+
+/// `[alignment]`: Smith-Waterman and similarity.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AlignmentSettings {
+    /// Gap penalty ε = beta · D̄.
+    pub beta: f64,
+    /// Align `clusters` (k-means labels, the paper) or `embeddings` (projected key-frame vectors).
+    pub symbols: String,
+    /// ρ normalisation: `geometric` (δ/√(δAA·δBB), the paper) or `shorter` (by the shorter sequence).
+    pub normalize: String,
+}
+
+impl Default for AlignmentSettings {
+    fn default() -> Self {
+        Self { beta: 1.0 / 6.0, symbols: "clusters".into(), normalize: "geometric".into() }
+    }
+}
+
+/// `[matching]`: the live matcher.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MatchingSettings {
+    /// Sliding window in key frames; 0 = everything since the start.
+    pub window: usize,
+    /// How many references a match event lists.
+    pub top: usize,
+}
+
+impl Default for MatchingSettings {
+    fn default() -> Self {
+        Self { window: 64, top: 3 }
+    }
+}
+
+/// `[watch]`: the directory watcher.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct WatchSettings {
+    /// Seconds to wait for a missing frame before reporting the gap and going on.
+    pub gap_timeout: f64,
+    /// Seconds a file's size must stay unchanged to count as complete when no close event comes.
+    pub settle: f64,
+    /// Parse attempts before a file is moved to `rejected/`.
+    pub retries: u32,
+}
+
+impl Default for WatchSettings {
+    fn default() -> Self {
+        Self { gap_timeout: 5.0, settle: 0.5, retries: 3 }
+    }
+}
+
+/// `[checkpoint]`: saved pipeline state.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CheckpointSettings {
+    /// Save the state every this many frames (and at shutdown).
+    pub every: u64,
+}
+
+impl Default for CheckpointSettings {
+    fn default() -> Self {
+        Self { every: 100 }
+    }
+}
+
+/// `[events]`: what goes into the event stream.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EventSettings {
+    /// Emit a `frame` event for every frame (σ, deformed count, degenerate counts).
+    pub frames: bool,
+}
+
+impl Default for EventSettings {
+    fn default() -> Self {
+        Self { frames: false }
+    }
+}
+
+/// The whole configuration. `Config::default()` equals `config/default.toml` (a test checks it).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Config {
+    /// Frame input.
+    pub input: InputSettings,
+    /// Resampling.
+    pub resample: ResampleSettings,
+    /// Strain kernel.
+    pub strain: StrainSettings,
+    /// Labels.
+    pub labels: LabelSettings,
+    /// Segments and key frames.
+    pub segments: SegmentSettings,
+    /// Graph edit distance.
+    pub ged: GedSettings,
+    /// Codebook.
+    pub codebook: CodebookSettings,
+    /// Alignment.
+    pub alignment: AlignmentSettings,
+    /// Live matching.
+    pub matching: MatchingSettings,
+    /// Directory watch.
+    pub watch: WatchSettings,
+    /// Checkpoints.
+    pub checkpoint: CheckpointSettings,
+    /// Event stream.
+    pub events: EventSettings,
+}
+
+impl Config {
+    /// Reads `path` (if any), applies `overrides` (`key=value`, dotted keys) and validates.
+    pub fn load(path: Option<&Path>, overrides: &[String]) -> Result<Config, ConfigError> {
+        let text = match path {
+            Some(p) => std::fs::read_to_string(p)
+                .map_err(|e| ConfigError::Read { path: p.display().to_string(), reason: e.to_string() })?,
+            None => String::new(),
+        };
+        let origin = path.map(|p| p.display().to_string()).unwrap_or_else(|| "(built-in)".into());
+        Self::from_toml_str(&text, &origin, overrides)
+    }
+
+    /// As [`Config::load`], from TOML text.
+    pub fn from_toml_str(text: &str, origin: &str, overrides: &[String]) -> Result<Config, ConfigError> {
+        let mut table: toml::Table = text
+            .parse()
+            .map_err(|e: toml::de::Error| ConfigError::Parse { origin: origin.into(), reason: e.to_string() })?;
+        for o in overrides {
+            apply_override(&mut table, o)?;
+        }
+        let config: Config = toml::Value::Table(table).try_into().map_err(|e: toml::de::Error| ConfigError::Parse {
+            origin: if overrides.is_empty() { origin.into() } else { format!("{origin} with --set") },
+            reason: e.to_string().trim().to_string(),
+        })?;
+        config.validate()?;
+        Ok(config)
+    }
+
+    /// Checks values, reporting every problem at once.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let mut p = Vec::new();
+        let mut check = |ok: bool, msg: &str| {
+            if !ok {
+                p.push(msg.to_string());
+            }
+        };
+        check(self.input.fps > 0.0 && self.input.fps.is_finite(), "input.fps must be a positive number");
+        check(self.resample.fps >= 0.0 && self.resample.fps.is_finite(), "resample.fps must be >= 0 (0 = off)");
+        check(self.strain.cap > 0.0, "strain.cap must be > 0");
+        check(self.labels.sigma_scale > 0.0, "labels.sigma_scale must be > 0");
+        check(self.labels.tau > 0.0 && self.labels.tau < 1.0, "labels.tau must be in (0, 1)");
+        check(self.labels.min_sigma >= 0.0, "labels.min_sigma must be >= 0");
+        if let SigmaPolicy::Window(w) = self.labels.sigma {
+            check(w > 0, "labels.sigma window must be at least 1 frame");
+        }
+        if let SigmaPolicy::Fixed(x) = self.labels.sigma {
+            check(x >= 0.0 && x.is_finite(), "labels.sigma fixed must be a finite value >= 0");
+        }
+        check(
+            (0.0..=1.0).contains(&self.segments.min_triangles),
+            "segments.min_triangles is a fraction of the mesh's triangles, in [0, 1]",
+        );
+        check(self.segments.min_frames >= 1, "segments.min_frames must be >= 1");
+        check(
+            ["exact", "bipartite", "auto"].contains(&self.ged.method.as_str()),
+            "ged.method must be exact, bipartite or auto",
+        );
+        check(self.ged.relabel_cost >= 0.0, "ged.relabel_cost must be >= 0");
+        check(["none", "size"].contains(&self.ged.normalize.as_str()), "ged.normalize must be none or size");
+        check(["none", "ipfp", "swap"].contains(&self.ged.refine.as_str()), "ged.refine must be none, ipfp or swap");
+        check(
+            self.codebook.pca_variance > 0.0 && self.codebook.pca_variance <= 1.0,
+            "codebook.pca_variance must be in (0, 1]",
+        );
+        check(self.codebook.k >= 1, "codebook.k must be >= 1");
+        check(self.codebook.restarts >= 1, "codebook.restarts must be >= 1");
+        check(
+            ["library", "pairwise"].contains(&self.codebook.mode.as_str()),
+            "codebook.mode must be library or pairwise",
+        );
+        check(self.alignment.beta >= 0.0, "alignment.beta must be >= 0");
+        check(
+            ["clusters", "embeddings"].contains(&self.alignment.symbols.as_str()),
+            "alignment.symbols must be clusters or embeddings",
+        );
+        check(
+            ["geometric", "shorter"].contains(&self.alignment.normalize.as_str()),
+            "alignment.normalize must be geometric or shorter",
+        );
+        check(self.matching.top >= 1, "matching.top must be >= 1");
+        check(self.watch.gap_timeout >= 0.0, "watch.gap_timeout must be >= 0");
+        check(self.watch.settle >= 0.0, "watch.settle must be >= 0");
+        check(self.checkpoint.every >= 1, "checkpoint.every must be >= 1");
+        if p.is_empty() { Ok(()) } else { Err(ConfigError::Invalid(p)) }
+    }
+}
+
+/// Applies one `key=value` override to a TOML table. The value is read as TOML when it parses as
+/// such (numbers, booleans, inline tables), else as a plain string (`unlimited`, `window=8`).
+fn apply_override(table: &mut toml::Table, o: &str) -> Result<(), ConfigError> {
+    let (key, value) = o.split_once('=').ok_or_else(|| ConfigError::BadOverride(o.into()))?;
+    let key = key.trim();
+    if key.is_empty() || key.split('.').any(|k| k.trim().is_empty()) {
+        return Err(ConfigError::BadOverride(o.into()));
+    }
+    let value = value.trim();
+    let parsed: toml::Value = format!("x = {value}")
+        .parse::<toml::Table>()
+        .ok()
+        .and_then(|mut t| t.remove("x"))
+        .unwrap_or_else(|| toml::Value::String(value.to_string()));
+    let parts: Vec<&str> = key.split('.').map(str::trim).collect();
+    let mut cur = table;
+    for part in &parts[..parts.len() - 1] {
+        let entry = cur.entry(part.to_string()).or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        cur = match entry {
+            toml::Value::Table(t) => t,
+            _ => return Err(ConfigError::BadOverride(o.into())),
+        };
+    }
+    cur.insert(parts[parts.len() - 1].to_string(), parsed);
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn overrides_and_unknown_keys() {
+        let c = Config::from_toml_str("", "t", &["segments.max_lag=unlimited".into(), "labels.sigma=window=8".into()])
+            .unwrap();
+        assert_eq!(c.segments.max_lag, MaxLag::Unlimited);
+        assert_eq!(c.labels.sigma, SigmaPolicy::Window(8));
+        let c = Config::from_toml_str("[labels]\nsigma = { fixed = 0.5 }\n", "t", &[]).unwrap();
+        assert_eq!(c.labels.sigma, SigmaPolicy::Fixed(0.5));
+        let e = Config::from_toml_str("[labels]\nsigmaa = 1\n", "t", &[]).unwrap_err();
+        assert!(e.to_string().contains("sigmaa"), "{e}");
+        let e = Config::from_toml_str("", "t", &["nope.x=1".into()]).unwrap_err();
+        assert!(e.to_string().contains("nope"), "{e}");
+        assert!(matches!(Config::from_toml_str("", "t", &["x".into()]), Err(ConfigError::BadOverride(_))));
+    }
+
+    #[test]
+    fn validation_reports_every_problem() {
+        let e = Config::from_toml_str("", "t", &["labels.tau=2".into(), "codebook.k=0".into()]).unwrap_err();
+        match e {
+            ConfigError::Invalid(v) => assert_eq!(v.len(), 2, "{v:?}"),
+            other => panic!("{other}"),
+        }
+    }
+}

@@ -1,0 +1,1 @@
+//! Graph edit distance (filled in by the GED work).

@@ -1,0 +1,1 @@
+//! Mesh sequence input and output formats (filled in by the I/O work).

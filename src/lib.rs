@@ -1,0 +1,18 @@
+//! strainmatch tells, live, which known motions an animated triangle mesh is performing.
+//!
+//! It implements Luo, Cordier & Seo, *Similarity of Deforming Meshes Based on Spatio-temporal
+//! Segmentation* (3DOR 2014) as a streaming processor. The modules follow the data flow:
+//! frames ([`mesh`], [`io`]) → strain ([`strain`]) → labels ([`labels`]) → spatio-temporal segments
+//! and key-frame graphs ([`segment`], [`graph`]) → codebook labels ([`codebook`]) → alignment and
+//! live matching ([`align`]) → the threaded runtime ([`pipeline`]). See `ARCHITECTURE.md`.
+#![deny(missing_docs)]
+
+pub mod align;
+pub mod codebook;
+pub mod config;
+pub mod graph;
+pub mod io;
+pub mod math;
+pub mod mesh;
+pub mod motion;
+pub mod rng;

@@ -1,0 +1,2 @@
+//! The `strainmatch` command line (thin: parses, loads config, runs library code).
+fn main() {}
