@@ -10,9 +10,15 @@
 pub mod align;
 pub mod codebook;
 pub mod config;
+pub mod events;
 pub mod graph;
 pub mod io;
+pub mod labels;
 pub mod math;
 pub mod mesh;
 pub mod motion;
+pub mod pipeline;
 pub mod rng;
+pub mod segment;
+pub mod strain;
+pub mod synth;

@@ -1,0 +1,385 @@
+//! The pipeline: the stages composed, driven either directly ([`Pipeline`], for batch commands and tests)
+//! or one thread per stage with bounded channels ([`run_threaded`], for live commands). Both drivers call
+//! the same stage functions in the same order, so they give identical events (a test asserts it).
+//!
+//! Stages: [`FrontStage`] (frame order and topology checks, strain), [`Labeler`], [`SegmentStage`]
+//! (segments, key frames, per-frame events) and [`PostStage`] (codebook labels and live matching, when a
+//! codebook is loaded). This module owns threads and channels; the stages themselves do no I/O.
+
+use crossbeam_channel::{Receiver, Sender, bounded};
+use serde::{Deserialize, Serialize};
+
+use crate::config::{Config, OnError};
+use crate::events::Event;
+use crate::labels::{LabelError, LabelFrame, Labeler};
+use crate::mesh::{Frame, FrameError, Topology};
+use crate::segment::Segmenter;
+use crate::strain::{StrainFrame, StrainStage};
+
+/// What a source hands the pipeline.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Input {
+    /// A frame.
+    Frame(Frame),
+    /// A frame that could not be read.
+    Error {
+        /// File or element.
+        origin: String,
+        /// Reason.
+        message: String,
+    },
+    /// Frames that never arrived.
+    Gap {
+        /// Last file number before the gap.
+        after_number: u64,
+        /// Missing numbers.
+        missing: Vec<u64>,
+    },
+}
+
+/// Why the pipeline cannot start.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PipelineError {
+    /// Labelling settings unusable in this mode.
+    #[error(transparent)]
+    Labels(#[from] LabelError),
+}
+
+/// Output of the front stage for one input.
+#[derive(Debug, Clone, PartialEq)]
+pub enum FrontOutput {
+    /// A frame's strain.
+    Strain(StrainFrame),
+    /// An event to pass through (errors, gaps).
+    Event(Event),
+    /// An error under `on_error = stop`: the event, then the stream ends.
+    Stop(Event),
+}
+
+/// Frame checks and strain.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct FrontStage {
+    topology: Topology,
+    strain: StrainStage,
+    on_error: OnError,
+    last_index: Option<u64>,
+    last_time: Option<f64>,
+    /// Frames rejected so far.
+    pub errors: u64,
+}
+
+impl FrontStage {
+    /// A front stage for `topology`.
+    pub fn new(topology: &Topology, config: &Config) -> Self {
+        Self {
+            topology: topology.clone(),
+            strain: StrainStage::new(topology, &config.strain),
+            on_error: config.input.on_error,
+            last_index: None,
+            last_time: None,
+            errors: 0,
+        }
+    }
+
+    /// Checks and processes one input.
+    pub fn push(&mut self, input: Input) -> FrontOutput {
+        let reject = |this: &mut Self, origin: String, message: String| {
+            this.errors += 1;
+            let ev = Event::FrameError { origin, message };
+            match this.on_error {
+                OnError::Skip => FrontOutput::Event(ev),
+                OnError::Stop => FrontOutput::Stop(ev),
+            }
+        };
+        match input {
+            Input::Frame(frame) => {
+                if let Some(prev) = self.last_index {
+                    if frame.index <= prev || self.last_time.is_some_and(|t| frame.time < t) {
+                        let err =
+                            FrameError::OutOfOrder { origin: frame.origin.clone(), index: frame.index, previous: prev };
+                        return reject(self, frame.origin, err.to_string());
+                    }
+                }
+                if let Err(err) = self.topology.check_frame(&frame) {
+                    return reject(self, frame.origin.clone(), err.to_string());
+                }
+                self.last_index = Some(frame.index);
+                self.last_time = Some(frame.time);
+                FrontOutput::Strain(self.strain.push(&frame))
+            }
+            Input::Error { origin, message } => reject(self, origin, message),
+            Input::Gap { after_number, missing } => FrontOutput::Event(Event::Gap { after_number, missing }),
+        }
+    }
+}
+
+/// Segments, key frames and per-frame events.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct SegmentStage {
+    segmenter: Segmenter,
+    frame_events: bool,
+}
+
+impl SegmentStage {
+    /// A segment stage for `topology`.
+    pub fn new(topology: &Topology, config: &Config) -> Self {
+        Self { segmenter: Segmenter::new(topology, &config.segments), frame_events: config.events.frames }
+    }
+
+    /// Events of one labelled frame.
+    pub fn push(&mut self, frame: &LabelFrame) -> Vec<Event> {
+        let mut events = Vec::new();
+        if self.frame_events {
+            events.push(Event::Frame {
+                frame: frame.index,
+                time: frame.time,
+                sigma: frame.sigma,
+                threshold: frame.threshold,
+                deformed: frame.deformed_count,
+                degenerate: frame.counts.degenerate,
+                capped: frame.counts.capped,
+            });
+        }
+        events.extend(self.segmenter.push(frame));
+        events
+    }
+
+    /// Events at the end of the stream (open segments end, pending key frames are emitted).
+    pub fn finish(&mut self, errors: u64) -> Vec<Event> {
+        let mut events = self.segmenter.finish();
+        let c = self.segmenter.counters();
+        events.push(Event::Summary {
+            frames: c.frames,
+            key_frames: c.key_frames,
+            segments: c.significant,
+            noise_segments: c.noise,
+            errors,
+        });
+        events
+    }
+
+    /// The segmenter.
+    pub fn segmenter(&self) -> &Segmenter {
+        &self.segmenter
+    }
+}
+
+/// Stages after segmentation (codebook labels, live matching). Without a codebook it passes events through.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct PostStage {}
+
+impl PostStage {
+    /// Passes `event` on, labelling key frames and adding match events when configured.
+    pub fn push(&mut self, event: Event) -> Vec<Event> {
+        vec![event]
+    }
+}
+
+/// The whole pipeline, driven directly.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Pipeline {
+    front: FrontStage,
+    labels: Labeler,
+    segments: SegmentStage,
+    post: PostStage,
+    stopped: bool,
+}
+
+impl Pipeline {
+    /// A live pipeline (σ policies `running`, `window`, `fixed`).
+    pub fn new(topology: &Topology, config: &Config) -> Result<Self, PipelineError> {
+        let labels = Labeler::new(topology, &config.labels)?;
+        Ok(Self::assemble(topology, config, labels))
+    }
+
+    /// A batch pipeline whose σ comes from the mean strain of the whole sequence (policy `global`).
+    pub fn with_global_mean(topology: &Topology, config: &Config, mean: f64) -> Self {
+        Self::assemble(topology, config, Labeler::with_global_mean(topology, &config.labels, mean))
+    }
+
+    fn assemble(topology: &Topology, config: &Config, labels: Labeler) -> Self {
+        Self {
+            front: FrontStage::new(topology, config),
+            labels,
+            segments: SegmentStage::new(topology, config),
+            post: PostStage::default(),
+            stopped: false,
+        }
+    }
+
+    /// Replaces the post stage (codebook labelling, matching).
+    pub fn set_post(&mut self, post: PostStage) {
+        self.post = post;
+    }
+
+    /// Whether an error under `on_error = stop` has ended the stream.
+    pub fn stopped(&self) -> bool {
+        self.stopped
+    }
+
+    /// The segment stage (counters, pending key frames).
+    pub fn segments(&self) -> &SegmentStage {
+        &self.segments
+    }
+
+    /// Processes one input; returns its events. After a stop, inputs are ignored.
+    pub fn push(&mut self, input: Input) -> Vec<Event> {
+        if self.stopped {
+            return Vec::new();
+        }
+        let mut out = Vec::new();
+        match self.front.push(input) {
+            FrontOutput::Strain(s) => {
+                let l = self.labels.push(s);
+                for e in self.segments.push(&l) {
+                    out.extend(self.post.push(e));
+                }
+            }
+            FrontOutput::Event(e) => out.extend(self.post.push(e)),
+            FrontOutput::Stop(e) => {
+                out.extend(self.post.push(e));
+                self.stopped = true;
+            }
+        }
+        out
+    }
+
+    /// Ends the stream.
+    pub fn finish(&mut self) -> Vec<Event> {
+        let mut out = Vec::new();
+        for e in self.segments.finish(self.front.errors) {
+            out.extend(self.post.push(e));
+        }
+        out
+    }
+}
+
+/// Runs every input through `pipeline` directly and returns all events (tests, batch commands).
+pub fn run_direct(mut pipeline: Pipeline, inputs: impl IntoIterator<Item = Input>) -> Vec<Event> {
+    let mut events = Vec::new();
+    for input in inputs {
+        events.extend(pipeline.push(input));
+        if pipeline.stopped() {
+            break;
+        }
+    }
+    events.extend(pipeline.finish());
+    events
+}
+
+enum StrainMsg {
+    Strain(StrainFrame),
+    Event(Event),
+    End { errors: u64 },
+}
+
+enum LabelMsg {
+    Labels(LabelFrame),
+    Event(Event),
+    End { errors: u64 },
+}
+
+/// Runs the pipeline one thread per stage, connected by bounded channels of `capacity` (back-pressure: a
+/// slow sink slows the source, nothing queues without bound). `sink` is called on the calling thread for
+/// every event, in order; if it returns an error the stages wind down and the error is returned.
+pub fn run_threaded<I, S, E>(pipeline: Pipeline, inputs: I, capacity: usize, mut sink: S) -> Result<(), E>
+where
+    I: IntoIterator<Item = Input> + Send,
+    I::IntoIter: Send,
+    S: FnMut(Event) -> Result<(), E>,
+{
+    let cap = capacity.max(1);
+    let Pipeline { mut front, mut labels, mut segments, mut post, .. } = pipeline;
+    let (in_tx, in_rx): (Sender<Input>, Receiver<Input>) = bounded(cap);
+    let (strain_tx, strain_rx) = bounded::<StrainMsg>(cap);
+    let (label_tx, label_rx) = bounded::<LabelMsg>(cap);
+    let (seg_tx, seg_rx) = bounded::<Option<Event>>(cap);
+    let (out_tx, out_rx) = bounded::<Option<Event>>(cap);
+    std::thread::scope(|scope| {
+        // Owned by this closure, so that an early return (sink error) drops it and unblocks the stages.
+        let out_rx = out_rx;
+        scope.spawn(move || {
+            for input in inputs {
+                if in_tx.send(input).is_err() {
+                    break;
+                }
+            }
+        });
+        scope.spawn(move || {
+            for input in in_rx.iter() {
+                let msg = match front.push(input) {
+                    FrontOutput::Strain(s) => StrainMsg::Strain(s),
+                    FrontOutput::Event(e) => StrainMsg::Event(e),
+                    FrontOutput::Stop(e) => {
+                        let _ = strain_tx.send(StrainMsg::Event(e));
+                        break;
+                    }
+                };
+                if strain_tx.send(msg).is_err() {
+                    return;
+                }
+            }
+            let _ = strain_tx.send(StrainMsg::End { errors: front.errors });
+        });
+        scope.spawn(move || {
+            for msg in strain_rx.iter() {
+                let out = match msg {
+                    StrainMsg::Strain(s) => LabelMsg::Labels(labels.push(s)),
+                    StrainMsg::Event(e) => LabelMsg::Event(e),
+                    StrainMsg::End { errors } => LabelMsg::End { errors },
+                };
+                if label_tx.send(out).is_err() {
+                    return;
+                }
+            }
+        });
+        scope.spawn(move || {
+            for msg in label_rx.iter() {
+                let events = match msg {
+                    LabelMsg::Labels(l) => segments.push(&l),
+                    LabelMsg::Event(e) => vec![e],
+                    LabelMsg::End { errors } => {
+                        for e in segments.finish(errors) {
+                            if seg_tx.send(Some(e)).is_err() {
+                                return;
+                            }
+                        }
+                        let _ = seg_tx.send(None);
+                        return;
+                    }
+                };
+                for e in events {
+                    if seg_tx.send(Some(e)).is_err() {
+                        return;
+                    }
+                }
+            }
+        });
+        scope.spawn(move || {
+            for msg in seg_rx.iter() {
+                match msg {
+                    Some(e) => {
+                        for out in post.push(e) {
+                            if out_tx.send(Some(out)).is_err() {
+                                return;
+                            }
+                        }
+                    }
+                    None => {
+                        let _ = out_tx.send(None);
+                        return;
+                    }
+                }
+            }
+        });
+        for msg in out_rx.iter() {
+            match msg {
+                Some(e) => sink(e)?,
+                None => break,
+            }
+        }
+        // Dropping the receiver makes every stage's next send fail, so the threads wind down.
+        drop(out_rx);
+        Ok(())
+    })
+}

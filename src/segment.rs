@@ -1,0 +1,552 @@
+//! Online spatio-temporal segmentation (paper 4.2, Algorithm 1; DESIGN §2.4–2.5): segments grown frame by
+//! frame with union-find, the noise floor, key frames, and the emission watermark of key-frame graphs.
+//!
+//! A node is a deformed (triangle, frame) pair; nodes connect when they are spatial neighbours in the same
+//! frame or the same triangle in consecutive frames; a segment is a connected component. Each frame, the
+//! deformed triangles are grouped by edge adjacency and each group is linked to the segments its triangles
+//! belonged to at the previous frame: no link means a birth, several links a merge (the segment with the
+//! earliest start survives), and a segment that no group links has ended.
+//!
+//! Invariants this stage guarantees:
+//! - a segment that has ended never changes again (its triangles at `last + 1` were all rigid, and links only
+//!   reach back one frame), so a key frame whose active segments have all ended is final;
+//! - with `max_lag = unlimited` the key frames and graphs equal the batch definition over the whole sequence;
+//!   with a finite lag they equal it whenever every segment is at most `max_lag` frames long;
+//! - memory is O(triangles + live segments + pending key frames), never O(frames × triangles).
+//!
+//! This module owns segment bookkeeping and key-frame decisions; it builds graphs with
+//! [`KeyFrameGraph::from_mask`] and knows nothing of strain or codebooks.
+
+use std::collections::{BTreeMap, HashMap};
+
+use serde::{Deserialize, Serialize};
+
+use crate::config::SegmentSettings;
+use crate::events::{Event, KeyFrame, KeyFrameReason, SegmentId};
+use crate::graph::KeyFrameGraph;
+use crate::labels::LabelFrame;
+use crate::mesh::Topology;
+
+/// Union-find with path halving and union by size over dense indices `0..n`.
+#[derive(Debug, Clone, Default)]
+pub struct UnionFind {
+    parent: Vec<u32>,
+    size: Vec<u32>,
+}
+
+impl UnionFind {
+    /// `n` singletons.
+    pub fn new(n: usize) -> Self {
+        Self { parent: (0..n as u32).collect(), size: vec![1; n] }
+    }
+
+    /// Resets to `n` singletons, reusing memory.
+    pub fn reset(&mut self, n: usize) {
+        self.parent.clear();
+        self.parent.extend(0..n as u32);
+        self.size.clear();
+        self.size.resize(n, 1);
+    }
+
+    /// Representative of `x`.
+    pub fn find(&mut self, mut x: u32) -> u32 {
+        while self.parent[x as usize] != x {
+            let gp = self.parent[self.parent[x as usize] as usize];
+            self.parent[x as usize] = gp;
+            x = gp;
+        }
+        x
+    }
+
+    /// Joins the sets of `a` and `b`; returns the new representative.
+    pub fn union(&mut self, a: u32, b: u32) -> u32 {
+        let (ra, rb) = (self.find(a), self.find(b));
+        if ra == rb {
+            return ra;
+        }
+        let (big, small) = if self.size[ra as usize] >= self.size[rb as usize] { (ra, rb) } else { (rb, ra) };
+        self.parent[small as usize] = big;
+        self.size[big as usize] += self.size[small as usize];
+        big
+    }
+}
+
+/// One spatio-temporal segment.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Segment {
+    /// Identifier.
+    pub id: SegmentId,
+    /// First frame of the interval.
+    pub first: u64,
+    /// Last frame with a deformed triangle (so far).
+    pub last: u64,
+    /// Every triangle that belonged to it in any frame, ascending.
+    pub extent: Vec<u32>,
+    /// Reached both floors of the noise filter.
+    pub significant: bool,
+    /// Ended (no deformed triangle at `last + 1`).
+    pub ended: bool,
+}
+
+/// A frame that may be a key frame, waiting for the segments active at it to end.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+struct PendingKeyFrame {
+    frame: u64,
+    time: f64,
+    first: bool,
+    segment_end: bool,
+    /// Segments born at this frame (start candidates), renamed on merges.
+    born: Vec<SegmentId>,
+    /// Segments with deformed triangles at this frame, renamed on merges.
+    active: Vec<SegmentId>,
+    areas: Vec<f64>,
+}
+
+/// Counters of a segmenter.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct SegmentCounters {
+    /// Frames seen.
+    pub frames: u64,
+    /// Segments that reached the floor.
+    pub significant: u64,
+    /// Segments that ended below the floor.
+    pub noise: u64,
+    /// Key frames emitted.
+    pub key_frames: u64,
+}
+
+const NONE: SegmentId = SegmentId::MAX;
+
+/// The online segmenter: labelled frames in, segment and key-frame events out.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Segmenter {
+    topology: Topology,
+    min_triangles: usize,
+    min_frames: u64,
+    max_lag: u64,
+    /// Segment of each triangle at the previous frame (`NONE` if rigid there).
+    prev_segment: Vec<SegmentId>,
+    /// Live and recently ended segments, by id.
+    segments: BTreeMap<SegmentId, Segment>,
+    /// Segments with deformed triangles at the previous frame.
+    live: Vec<SegmentId>,
+    pending: Vec<PendingKeyFrame>,
+    next_id: SegmentId,
+    last_frame: Option<u64>,
+    counters: SegmentCounters,
+    #[serde(skip)]
+    scratch: Scratch,
+}
+
+#[derive(Debug, Clone, Default)]
+struct Scratch {
+    visited: Vec<u64>,
+    stamp: u64,
+    stack: Vec<u32>,
+    group: Vec<u32>,
+    merged: Vec<u32>,
+    region: Vec<u32>,
+    st: Vec<bool>,
+    uf: UnionFind,
+}
+
+impl Segmenter {
+    /// A segmenter for `topology`.
+    pub fn new(topology: &Topology, settings: &SegmentSettings) -> Self {
+        let n = topology.triangle_count();
+        Self {
+            topology: topology.clone(),
+            min_triangles: settings.min_triangles_for(n),
+            min_frames: settings.min_frames,
+            max_lag: settings.max_lag.frames(),
+            prev_segment: vec![NONE; n],
+            segments: BTreeMap::new(),
+            live: Vec::new(),
+            pending: Vec::new(),
+            next_id: 0,
+            last_frame: None,
+            counters: SegmentCounters::default(),
+            scratch: Scratch::default(),
+        }
+    }
+
+    /// Counters so far.
+    pub fn counters(&self) -> SegmentCounters {
+        self.counters
+    }
+
+    /// Index of the last frame pushed.
+    pub fn last_frame(&self) -> Option<u64> {
+        self.last_frame
+    }
+
+    /// Number of key frames waiting for their segments to end.
+    pub fn pending_key_frames(&self) -> usize {
+        self.pending.len()
+    }
+
+    /// Takes one labelled frame; returns the events it makes final, in order: merges, ends, starts, then
+    /// key frames (ascending frame).
+    pub fn push(&mut self, frame: &LabelFrame) -> Vec<Event> {
+        let n = self.topology.triangle_count();
+        assert_eq!(frame.deformed.len(), n, "label frame must have one label per triangle");
+        let p = frame.index;
+        let is_first = self.last_frame.is_none();
+        self.last_frame = Some(p);
+        self.counters.frames += 1;
+        let mut events = Vec::new();
+
+        // 1. Group this frame's deformed triangles by edge adjacency and collect each group's links.
+        let scratch = &mut self.scratch;
+        if scratch.visited.len() != n {
+            scratch.visited = vec![0; n];
+            scratch.stamp = 0;
+        }
+        scratch.stamp += 1;
+        let stamp = scratch.stamp;
+        let mut groups: Vec<(Vec<u32>, Vec<SegmentId>)> = Vec::new();
+        for seed in 0..n {
+            if !frame.deformed[seed] || scratch.visited[seed] == stamp {
+                continue;
+            }
+            scratch.group.clear();
+            scratch.visited[seed] = stamp;
+            scratch.stack.push(seed as u32);
+            let mut links: Vec<SegmentId> = Vec::new();
+            while let Some(t) = scratch.stack.pop() {
+                scratch.group.push(t);
+                let prev = self.prev_segment[t as usize];
+                if prev != NONE && !links.contains(&prev) {
+                    links.push(prev);
+                }
+                for &u in self.topology.neighbours(t as usize) {
+                    if frame.deformed[u as usize] && scratch.visited[u as usize] != stamp {
+                        scratch.visited[u as usize] = stamp;
+                        scratch.stack.push(u);
+                    }
+                }
+            }
+            scratch.group.sort_unstable();
+            groups.push((scratch.group.clone(), links));
+        }
+
+        // 2. Union the previous segments that share a group (union-find over the live segments).
+        let index_of: HashMap<SegmentId, u32> = self.live.iter().enumerate().map(|(i, &s)| (s, i as u32)).collect();
+        scratch.uf.reset(self.live.len());
+        for (_, links) in &groups {
+            for w in links.windows(2) {
+                scratch.uf.union(index_of[&w[0]], index_of[&w[1]]);
+            }
+        }
+        // For each class, the survivor is the member with the earliest start (then the smallest id).
+        let mut class_members: BTreeMap<u32, Vec<SegmentId>> = BTreeMap::new();
+        let mut linked = vec![false; self.live.len()];
+        for (_, links) in &groups {
+            for l in links {
+                linked[index_of[l] as usize] = true;
+            }
+        }
+        for (i, &s) in self.live.iter().enumerate() {
+            if linked[i] {
+                let root = scratch.uf.find(i as u32);
+                class_members.entry(root).or_default().push(s);
+            }
+        }
+        let mut rename: HashMap<SegmentId, SegmentId> = HashMap::new();
+        let mut merges: Vec<(SegmentId, Vec<SegmentId>)> = Vec::new();
+        for members in class_members.values() {
+            let survivor = *members
+                .iter()
+                .min_by_key(|&&s| (self.segments[&s].first, s))
+                .expect("a union-find class has a member");
+            let losers: Vec<SegmentId> = members.iter().copied().filter(|&s| s != survivor).collect();
+            for &l in &losers {
+                rename.insert(l, survivor);
+            }
+            if !losers.is_empty() {
+                merges.push((survivor, losers));
+            }
+        }
+        for (survivor, losers) in &merges {
+            let mut announced = self.segments[survivor].significant;
+            let mut from = Vec::new();
+            for l in losers {
+                let lost = self.segments.remove(l).expect("live segment exists");
+                if lost.significant {
+                    announced = true;
+                    from.push(*l);
+                    // The absorbed segment was counted when it started; the survivor carries on as one.
+                    self.counters.significant -= 1;
+                }
+                let s = self.segments.get_mut(survivor).expect("survivor exists");
+                s.first = s.first.min(lost.first);
+                merge_sorted(&mut s.extent, &lost.extent, &mut scratch.merged);
+            }
+            let s = self.segments.get_mut(survivor).expect("survivor exists");
+            if announced && !s.significant {
+                // A significant part makes the whole significant: it is at least as large and as long.
+                s.significant = true;
+                self.counters.significant += 1;
+            }
+            if !from.is_empty() {
+                events.push(Event::SegmentMerged { into: *survivor, from, frame: p });
+            }
+        }
+        if !rename.is_empty() {
+            for pk in &mut self.pending {
+                for id in pk.born.iter_mut().chain(pk.active.iter_mut()) {
+                    if let Some(&r) = rename.get(id) {
+                        *id = r;
+                    }
+                }
+                pk.born.sort_unstable();
+                pk.born.dedup();
+                pk.active.sort_unstable();
+                pk.active.dedup();
+            }
+        }
+
+        // 3. Give every group its segment (a new one if unlinked) and grow extents.
+        let mut now_live: Vec<SegmentId> = Vec::new();
+        let mut born: Vec<SegmentId> = Vec::new();
+        // Links are collected: the previous frame's assignment can be overwritten with this frame's.
+        self.prev_segment.fill(NONE);
+        for (group, links) in &groups {
+            let id = match links.first() {
+                Some(l) => *rename.get(l).unwrap_or(l),
+                None => {
+                    let id = self.next_id;
+                    self.next_id += 1;
+                    self.segments.insert(
+                        id,
+                        Segment { id, first: p, last: p, extent: Vec::new(), significant: false, ended: false },
+                    );
+                    born.push(id);
+                    id
+                }
+            };
+            let s = self.segments.get_mut(&id).expect("segment exists");
+            s.last = p;
+            merge_sorted(&mut s.extent, group, &mut scratch.merged);
+            for &t in group {
+                self.prev_segment[t as usize] = id;
+            }
+            if !now_live.contains(&id) {
+                now_live.push(id);
+            }
+        }
+        now_live.sort_unstable();
+
+        // 4. Segments live at the previous frame and not continued have ended at p - 1.
+        let mut segment_end = false;
+        for &s in &self.live {
+            let id = *rename.get(&s).unwrap_or(&s);
+            if now_live.binary_search(&id).is_ok() {
+                continue;
+            }
+            let Some(seg) = self.segments.get_mut(&id) else { continue };
+            if seg.ended {
+                continue;
+            }
+            seg.ended = true;
+            if seg.significant {
+                segment_end = true;
+                events.push(Event::SegmentEnded {
+                    segment: id,
+                    first: seg.first,
+                    last: seg.last,
+                    extent: seg.extent.len() as u32,
+                });
+            } else {
+                self.counters.noise += 1;
+            }
+        }
+
+        // 5. Segments that reach both floors now start to count.
+        for &id in &now_live {
+            let seg = self.segments.get_mut(&id).expect("live segment exists");
+            if !seg.significant && seg.extent.len() >= self.min_triangles && p - seg.first + 1 >= self.min_frames {
+                seg.significant = true;
+                self.counters.significant += 1;
+                events.push(Event::SegmentStarted { segment: id, first: seg.first, frame: p });
+            }
+        }
+        self.live = now_live.clone();
+
+        // 6. This frame is a key-frame candidate if it is the first, a segment was born, or one ended.
+        if is_first || !born.is_empty() || segment_end {
+            self.pending.push(PendingKeyFrame {
+                frame: p,
+                time: frame.time,
+                first: is_first,
+                segment_end,
+                born,
+                active: now_live,
+                areas: frame.areas.clone(),
+            });
+        }
+
+        // 7. Emit the key frames that are final (or forced by the lag), in frame order.
+        self.emit_ready(p, false, &mut events);
+        self.collect_garbage();
+        events
+    }
+
+    /// Ends the stream: every open segment ends, every pending key frame is emitted.
+    pub fn finish(&mut self) -> Vec<Event> {
+        let mut events = Vec::new();
+        for &id in &self.live {
+            if let Some(seg) = self.segments.get_mut(&id) {
+                seg.ended = true;
+                if seg.significant {
+                    events.push(Event::SegmentEnded {
+                        segment: id,
+                        first: seg.first,
+                        last: seg.last,
+                        extent: seg.extent.len() as u32,
+                    });
+                } else {
+                    self.counters.noise += 1;
+                }
+            }
+        }
+        self.live.clear();
+        self.prev_segment.iter_mut().for_each(|s| *s = NONE);
+        let now = self.last_frame.unwrap_or(0);
+        self.emit_ready(now, true, &mut events);
+        self.collect_garbage();
+        events
+    }
+
+    fn emit_ready(&mut self, now: u64, force_all: bool, events: &mut Vec<Event>) {
+        while let Some(front) = self.pending.first() {
+            let all_ended = front.active.iter().all(|id| self.segments.get(id).is_none_or(|s| s.ended));
+            let forced = now.saturating_sub(front.frame) >= self.max_lag;
+            if !(all_ended || forced || force_all) {
+                break;
+            }
+            let pk = self.pending.remove(0);
+            if let Some(kf) = self.resolve(&pk) {
+                self.counters.key_frames += 1;
+                events.push(Event::KeyFrame(kf));
+            }
+        }
+    }
+
+    /// Decides whether a pending frame is a key frame and builds its graph from what is known now.
+    fn resolve(&mut self, pk: &PendingKeyFrame) -> Option<KeyFrame> {
+        let mut reasons = Vec::new();
+        if pk.first {
+            reasons.push(KeyFrameReason::First);
+        }
+        let starts_here =
+            pk.born.iter().any(|id| self.segments.get(id).is_some_and(|s| s.significant && s.first == pk.frame));
+        if starts_here {
+            reasons.push(KeyFrameReason::SegmentStart);
+        }
+        if pk.segment_end {
+            reasons.push(KeyFrameReason::SegmentEnd);
+        }
+        if reasons.is_empty() {
+            return None;
+        }
+        let n = self.topology.triangle_count();
+        let st = &mut self.scratch.st;
+        st.clear();
+        st.resize(n, false);
+        let mut segments = Vec::new();
+        let mut open = 0u32;
+        for id in &pk.active {
+            let Some(seg) = self.segments.get(id) else { continue };
+            if !seg.significant {
+                continue;
+            }
+            segments.push(*id);
+            open += (!seg.ended) as u32;
+            for &t in &seg.extent {
+                st[t as usize] = true;
+            }
+        }
+        let graph = KeyFrameGraph::from_mask(&self.topology, st, &pk.areas, &mut self.scratch.region);
+        Some(KeyFrame {
+            frame: pk.frame,
+            time: pk.time,
+            reasons,
+            segments,
+            open_segments: open,
+            graph,
+            label: None,
+            label_distance: None,
+            embedding: None,
+        })
+    }
+
+    /// Drops ended segments that no pending key frame can refer to (they ended before its frame).
+    fn collect_garbage(&mut self) {
+        let horizon = self.pending.first().map(|p| p.frame).unwrap_or(u64::MAX);
+        self.segments.retain(|_, s| !s.ended || s.last >= horizon);
+    }
+}
+
+/// `into ∪= add`, both ascending without duplicates; `buf` is scratch.
+fn merge_sorted(into: &mut Vec<u32>, add: &[u32], buf: &mut Vec<u32>) {
+    if add.is_empty() {
+        return;
+    }
+    if into.last().is_none_or(|&l| l < add[0]) {
+        into.extend_from_slice(add);
+        return;
+    }
+    buf.clear();
+    buf.reserve(into.len() + add.len());
+    let (mut i, mut j) = (0, 0);
+    while i < into.len() && j < add.len() {
+        let (a, b) = (into[i], add[j]);
+        if a < b {
+            buf.push(a);
+            i += 1;
+        } else if b < a {
+            buf.push(b);
+            j += 1;
+        } else {
+            buf.push(a);
+            i += 1;
+            j += 1;
+        }
+    }
+    buf.extend_from_slice(&into[i..]);
+    buf.extend_from_slice(&add[j..]);
+    std::mem::swap(into, buf);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn merge_sorted_unions() {
+        let mut a = vec![1, 3, 5];
+        merge_sorted(&mut a, &[2, 3, 9], &mut Vec::new());
+        assert_eq!(a, vec![1, 2, 3, 5, 9]);
+        merge_sorted(&mut a, &[10, 11], &mut Vec::new());
+        assert_eq!(a, vec![1, 2, 3, 5, 9, 10, 11]);
+    }
+
+    #[test]
+    fn union_find_is_order_independent() {
+        let pairs = [(0u32, 1u32), (2, 3), (1, 3), (5, 6)];
+        let mut a = UnionFind::new(8);
+        let mut b = UnionFind::new(8);
+        for &(x, y) in &pairs {
+            a.union(x, y);
+        }
+        for &(x, y) in pairs.iter().rev() {
+            b.union(y, x);
+        }
+        for x in 0..8 {
+            for y in 0..8 {
+                assert_eq!(a.find(x) == a.find(y), b.find(x) == b.find(y));
+            }
+        }
+    }
+}
