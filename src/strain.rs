@@ -9,10 +9,9 @@
 //! branch-free pass computes `F`, `C`, the eigenvalues and the inverse edge matrix of the current frame
 //! (kept for the next one). The second pass has no calls and no branches, so the compiler vectorises it; on
 //! x86-64 a copy is compiled for AVX2 and picked at run time (no FMA contraction, so both copies give
-//! bit-identical results). The largest eigenvalue comes from the trigonometric closed form with
-//! `cos(acos(r)/3)` replaced by a Chebyshev series (`scripts/gen_strain_chebyshev.py`, error < 2e-15); the
-//! smallest from the stable quadratic for `λ2, λ3` given `λ1`, `λ2+λ3 = tr C − λ1` and
-//! `λ2·λ3 = det C / λ1`, where `det C = (|n_p| / |n_{p−1}|)³` exactly. Nothing is allocated per frame.
+//! bit-identical results). The eigenvalues come from the trigonometric closed form with `cos(acos(r)/3)`
+//! replaced by a Chebyshev series (`scripts/gen_strain_chebyshev.py`, error < 2e-15), so the loop has no
+//! libm call. Nothing is allocated per frame.
 //!
 //! This module owns the kernel ([`StrainKernel`]) and the stage ([`StrainStage`]); it does not label.
 
@@ -156,27 +155,33 @@ fn cos_third_acos(s: f64) -> f64 {
     x * b1 - b2 + CHEB[0]
 }
 
-/// Excess strain `λ1 + 1/λ3 − 2` of `C = FᵀF` given its six entries and `det C`.
+/// Excess strain `λ1 + 1/λ3 − 2` of `C = FᵀF` given its six entries (Smith's trigonometric closed form).
+///
+/// The eigenvalues are `q + 2p·cos(φ + 2πk/3)` with `φ = acos(r)/3 ∈ [0, π/3]`, so `λ1 = q + 2p·cos φ` and
+/// `λ3 = q − p·(cos φ + √3·sin φ)`. Errors scale with the spread `p`, so rigid motions and uniform scales
+/// (p ≈ 0) come out exact. A singular or non-finite `C` gives `+∞` or NaN, which the caller caps.
 #[inline(always)]
-pub(crate) fn excess_from_cauchy(c11: f64, c22: f64, c33: f64, c12: f64, c13: f64, c23: f64, det_c: f64) -> f64 {
+pub(crate) fn excess_from_cauchy(c11: f64, c22: f64, c33: f64, c12: f64, c13: f64, c23: f64) -> f64 {
     let q = (c11 + c22 + c33) * (1.0 / 3.0);
     let (d1, d2, d3) = (c11 - q, c22 - q, c33 - q);
     let p1 = c12 * c12 + c13 * c13 + c23 * c23;
     let p2 = d1 * d1 + d2 * d2 + d3 * d3 + 2.0 * p1;
     let p = (p2 * (1.0 / 6.0)).sqrt();
-    // det(C − qI) / (2p³), clamped; when p = 0 the value does not matter (λ1 = q).
+    // det(C − qI) / (2p³), clamped; when p = 0 its value does not matter (all eigenvalues are q).
     let det_shift = d1 * (d2 * d3 - c23 * c23) - c12 * (c12 * d3 - c23 * c13) + c13 * (c12 * c23 - d2 * c13);
     let p3 = (p * p * p).max(f64::MIN_POSITIVE);
     let r = (det_shift / (2.0 * p3)).clamp(-1.0, 1.0);
     let s = ((1.0 + r) * 0.5).sqrt();
-    let lambda1 = q + 2.0 * p * cos_third_acos(s);
-    // λ2 + λ3 and λ2·λ3; 1/λ3 = (S + √(S² − 4P)) / (2P), the root without cancellation.
-    let sum = (3.0 * q - lambda1).max(0.0);
-    let prod = det_c / lambda1;
-    let disc = (sum * sum - 4.0 * prod).max(0.0);
-    let inv_lambda3 = (sum + disc.sqrt()) / (2.0 * prod);
-    (lambda1 + inv_lambda3 - 2.0).max(0.0)
+    let cos_phi = cos_third_acos(s);
+    let sin_phi = (1.0 - cos_phi * cos_phi).max(0.0).sqrt();
+    let lambda1 = q + 2.0 * p * cos_phi;
+    let lambda3 = q - p * (cos_phi + SQRT_3 * sin_phi);
+    let e = lambda1 + if lambda3 > 0.0 { 1.0 / lambda3 } else { f64::INFINITY } - 2.0;
+    // Round-off can take a rigid motion a hair below 0; NaN stays NaN (`NaN < 0` is false) for the cap.
+    if e < 0.0 { 0.0 } else { e }
 }
+
+const SQRT_3: f64 = 1.732_050_807_568_877_2;
 
 #[inline(always)]
 fn compute_body(k: &mut StrainKernel, strain: &mut [f64], areas: &mut [f64]) -> StrainCounts {
@@ -232,11 +237,8 @@ fn compute_body(k: &mut StrainKernel, strain: &mut [f64], areas: &mut [f64]) -> 
         let c12 = f00 * f01 + f10 * f11 + f20 * f21;
         let c13 = f00 * f02 + f10 * f12 + f20 * f22;
         let c23 = f01 * f02 + f11 * f12 + f21 * f22;
-        let pn = prev_norm[t];
-        let prev_ok = pn > 0.0;
-        let ratio = nn / if prev_ok { pn } else { 1.0 };
-        let det_c = ratio * ratio * ratio;
-        let e = excess_from_cauchy(c11, c22, c33, c12, c13, c23, det_c);
+        let prev_ok = prev_norm[t] > 0.0;
+        let e = excess_from_cauchy(c11, c22, c33, c12, c13, c23);
         // NaN and values above the cap both fail `e <= cap`.
         let over = !(e <= cap);
         let e = if over { cap } else { e };
@@ -315,12 +317,12 @@ mod tests {
     #[test]
     fn eigen_closed_form_on_diagonal_and_rotated_matrices() {
         // C = diag(4, 1, 0.25): e = 4 + 4 - 2 = 6.
-        let e = excess_from_cauchy(4.0, 1.0, 0.25, 0.0, 0.0, 0.0, 1.0);
+        let e = excess_from_cauchy(4.0, 1.0, 0.25, 0.0, 0.0, 0.0);
         assert!((e - 6.0).abs() < 1e-12, "{e}");
         // Repeated eigenvalues: diag(2, 2, 0.5): e = 2 + 2 - 2.
-        let e = excess_from_cauchy(2.0, 2.0, 0.5, 0.0, 0.0, 0.0, 2.0);
+        let e = excess_from_cauchy(2.0, 2.0, 0.5, 0.0, 0.0, 0.0);
         assert!((e - 2.0).abs() < 1e-12, "{e}");
-        let e = excess_from_cauchy(2.0, 0.5, 0.5, 0.0, 0.0, 0.0, 0.5);
+        let e = excess_from_cauchy(2.0, 0.5, 0.5, 0.0, 0.0, 0.0);
         assert!((e - 2.0).abs() < 1e-12, "{e}");
     }
 }

@@ -153,6 +153,20 @@ pub fn bend(p: Vec3, z0: f64, z1: f64, theta: f64) -> Vec3 {
     [cx + x * nx + beyond * tx, y, cz + x * nz + beyond * tz]
 }
 
+/// Widens the tube in `[z0, z1]` by up to `amount` (a smooth bulge, zero at both ends), as a muscle does when
+/// a joint bends. Without it a bend stretches only the inner and outer sides and leaves the sides of the
+/// tube unstrained; with it the whole band around the joint deforms, as the paper's cylinders show.
+pub fn bulge(p: Vec3, z0: f64, z1: f64, amount: f64) -> Vec3 {
+    if p[2] <= z0 || p[2] >= z1 {
+        return p;
+    }
+    let k = 1.0 + amount * (std::f64::consts::PI * (p[2] - z0) / (z1 - z0)).sin();
+    [p[0] * k, p[1] * k, p[2]]
+}
+
+/// Share of the bend angle by which the bent zone bulges.
+const BULGE_PER_RADIAN: f64 = 0.25;
+
 /// Twist about the z axis by `alpha · z / HEIGHT`.
 fn twist(p: Vec3, alpha: f64) -> Vec3 {
     let a = alpha * p[2] / HEIGHT;
@@ -197,7 +211,9 @@ pub fn generate(kind: MotionKind, params: &MotionParams) -> SynthSequence {
         let pos: Vec<Vec3> = match kind {
             MotionKind::BendMiddle => {
                 let theta = amp * bump(u);
-                rest.iter().map(|&p| bend(p, 0.4 * h, 0.6 * h, theta)).collect()
+                rest.iter()
+                    .map(|&p| bend(bulge(p, 0.4 * h, 0.6 * h, BULGE_PER_RADIAN * theta), 0.4 * h, 0.6 * h, theta))
+                    .collect()
             }
             MotionKind::BendTwo => {
                 // First half of the cycle: the upper part bends and straightens; second half: the lower part.
@@ -205,7 +221,9 @@ pub fn generate(kind: MotionKind, params: &MotionParams) -> SynthSequence {
                     if u < 0.5 { (amp * bump(2.0 * u), 0.0) } else { (0.0, amp * bump(2.0 * u - 1.0)) };
                 rest.iter()
                     .map(|&p| {
-                        let q = bend(p, 0.65 * h, 0.8 * h, upper);
+                        let q = bulge(p, 0.65 * h, 0.8 * h, BULGE_PER_RADIAN * upper);
+                        let q = bulge(q, 0.2 * h, 0.35 * h, BULGE_PER_RADIAN * lower);
+                        let q = bend(q, 0.65 * h, 0.8 * h, upper);
                         bend_lower(q, 0.2 * h, 0.35 * h, lower)
                     })
                     .collect()
