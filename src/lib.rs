@@ -16,3 +16,4 @@ pub mod math;
 pub mod mesh;
 pub mod motion;
 pub mod rng;
+pub mod sources;

@@ -53,7 +53,9 @@ impl Resampler {
             self.previous = Some(frame);
             return out;
         };
-        if !(frame.time > prev.time) || frame.positions.len() != prev.positions.len() {
+        if frame.time.partial_cmp(&prev.time) != Some(std::cmp::Ordering::Greater)
+            || frame.positions.len() != prev.positions.len()
+        {
             self.dropped += 1;
             self.previous = Some(prev);
             return out;

@@ -1,0 +1,203 @@
+//! Replay of a recording: a directory of frame files or a PC2 cache with its mesh, read lazily (one frame
+//! in memory at a time) and optionally paced at the recording's own rate (`--realtime`).
+//!
+//! Numbering is that of [`crate::io::sequence`] and matches [`super::watch::WatchSource`] on the same
+//! files: positions in number order (a file that fails to read keeps its position and yields
+//! [`SourceItem::Error`]), times `(number - first) / input.fps` (PC2: from the header), holes in the
+//! numbering yield [`SourceItem::Gap`] before the next frame. It does not check topology or resample.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use super::{Clock, FrameSource, MAX_GAP_LIST, SourceError, SourceItem};
+use crate::config::InputSettings;
+use crate::io::pc2::Pc2File;
+use crate::io::sequence::{frame_time, list_frame_files, read_frame_file};
+use crate::io::{MeshFormat, ReadError, read_mesh_file};
+use crate::mesh::Frame;
+
+enum Recording {
+    Directory { files: Vec<(u64, PathBuf)>, fps: f64 },
+    Pc2 { file: Pc2File, faces: Arc<Vec<[u32; 3]>>, truncation_reported: bool },
+}
+
+/// Paces frames at their time stamps: frame time `t` is yielded at `start + (t - t0)` on the clock.
+struct Pacing {
+    clock: Box<dyn Clock>,
+    origin: Option<(f64, f64)>,
+}
+
+/// A recording replayed as a [`FrameSource`].
+pub struct ReplaySource {
+    recording: Recording,
+    /// Next stream position.
+    position: u64,
+    resume_after: Option<u64>,
+    pacing: Option<Pacing>,
+    pending: Option<SourceItem>,
+}
+
+impl std::fmt::Debug for ReplaySource {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ReplaySource").field("position", &self.position).finish_non_exhaustive()
+    }
+}
+
+impl ReplaySource {
+    /// Opens a directory of frame files, or a `.pc2` file whose mesh is the `.obj` or `.ply` of the same
+    /// stem beside it (else use [`ReplaySource::open_pc2`]). `resume_after = Some(i)` skips positions `<= i`.
+    pub fn open(path: &Path, input: &InputSettings, resume_after: Option<u64>) -> Result<Self, ReadError> {
+        if path.is_dir() {
+            let files = list_frame_files(path)?;
+            if files.is_empty() {
+                return Err(ReadError::Content {
+                    origin: path.display().to_string(),
+                    reason: "no frame files: expected .obj or .ply files with a frame number in the name".into(),
+                });
+            }
+            return Ok(Self::new(Recording::Directory { files, fps: input.fps }, resume_after));
+        }
+        let is_pc2 = path.extension().and_then(|e| e.to_str()).is_some_and(|e| e.eq_ignore_ascii_case("pc2"));
+        if !is_pc2 {
+            return Err(ReadError::Content {
+                origin: path.display().to_string(),
+                reason: "a recording is a directory of frame files or a .pc2 point cache".into(),
+            });
+        }
+        let mesh = ["obj", "ply", "OBJ", "PLY"].iter().map(|e| path.with_extension(e)).find(|p| p.is_file());
+        match mesh {
+            Some(mesh) => Self::open_pc2(path, &mesh, resume_after),
+            None => Err(ReadError::Content {
+                origin: path.display().to_string(),
+                reason: "a PC2 file carries no faces and no .obj or .ply of the same name lies beside it; \
+                         name the mesh explicitly"
+                    .into(),
+            }),
+        }
+    }
+
+    /// Opens the point cache `pc2` with the faces of `mesh` (OBJ or PLY with the same vertex count).
+    /// Every frame carries the mesh's faces (one shared list).
+    pub fn open_pc2(pc2: &Path, mesh: &Path, resume_after: Option<u64>) -> Result<Self, ReadError> {
+        if MeshFormat::of_path(mesh).is_none() {
+            return Err(ReadError::Extension { path: mesh.display().to_string() });
+        }
+        let mesh_data = read_mesh_file(mesh)?;
+        let file = Pc2File::open(pc2)?;
+        if file.header().points as usize != mesh_data.positions.len() {
+            return Err(ReadError::Content {
+                origin: pc2.display().to_string(),
+                reason: format!(
+                    "{} points per sample, but the mesh {} has {} vertices; use the mesh the cache was made from",
+                    file.header().points,
+                    mesh.display(),
+                    mesh_data.positions.len()
+                ),
+            });
+        }
+        let faces = Arc::new(mesh_data.faces);
+        Ok(Self::new(Recording::Pc2 { file, faces, truncation_reported: false }, resume_after))
+    }
+
+    fn new(recording: Recording, resume_after: Option<u64>) -> Self {
+        let position = resume_after.map_or(0, |i| i.saturating_add(1));
+        Self { recording, position, resume_after, pacing: None, pending: None }
+    }
+
+    /// Paces the replay: each frame is yielded once `clock` has advanced by its time since the first
+    /// yielded frame (`--realtime`).
+    pub fn with_pacing(mut self, clock: Box<dyn Clock>) -> Self {
+        self.pacing = Some(Pacing { clock, origin: None });
+        self
+    }
+
+    /// Number of stream positions (files or samples) in the recording.
+    pub fn len(&self) -> u64 {
+        match &self.recording {
+            Recording::Directory { files, .. } => files.len() as u64,
+            Recording::Pc2 { file, .. } => u64::from(file.header().samples),
+        }
+    }
+
+    /// Whether the recording has no positions at all.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    fn pace(&mut self, frame: &Frame) {
+        if let Some(p) = &mut self.pacing {
+            let now = p.clock.now();
+            let (start, t0) = *p.origin.get_or_insert((now, frame.time));
+            p.clock.sleep(start + (frame.time - t0) - now);
+        }
+    }
+
+    fn read_next(&mut self) -> Option<SourceItem> {
+        let index = self.position;
+        match &mut self.recording {
+            Recording::Directory { files, fps } => {
+                let i = usize::try_from(index).ok().filter(|&i| i < files.len())?;
+                let (number, path) = &files[i];
+                // Holes are reported before the frame after them, unless resuming skipped past them.
+                let gap = (i > 0 && files[i - 1].0 + 1 < *number).then(|| {
+                    let after = files[i - 1].0;
+                    SourceItem::Gap { after_number: after, missing: (after + 1..*number).take(MAX_GAP_LIST).collect() }
+                });
+                let item = match read_frame_file(path, index, frame_time(*number, files[0].0, *fps)) {
+                    Ok(frame) => SourceItem::Frame(frame),
+                    Err(error) => SourceItem::Error(SourceError::Read { index, error }),
+                };
+                self.position += 1;
+                match gap {
+                    Some(gap) => {
+                        self.pending = Some(item);
+                        Some(gap)
+                    }
+                    None => Some(item),
+                }
+            }
+            Recording::Pc2 { file, faces, truncation_reported } => {
+                let k = u32::try_from(index).ok().filter(|&k| k < file.header().samples)?;
+                if k >= file.complete_samples() {
+                    if *truncation_reported {
+                        return None;
+                    }
+                    *truncation_reported = true;
+                    self.position = u64::from(file.header().samples);
+                    return Some(SourceItem::Error(SourceError::Read { index, error: file.truncation_error() }));
+                }
+                self.position += 1;
+                Some(match file.frame(k) {
+                    Ok(positions) => SourceItem::Frame(Frame {
+                        index,
+                        time: file.header().time(index),
+                        positions,
+                        faces: Some(faces.clone()),
+                        origin: format!("{}#{k}", file.origin()),
+                    }),
+                    Err(error) => SourceItem::Error(SourceError::Read { index, error }),
+                })
+            }
+        }
+    }
+}
+
+impl FrameSource for ReplaySource {
+    fn next_item(&mut self) -> Option<SourceItem> {
+        let item = match self.pending.take() {
+            Some(item) => item,
+            None => self.read_next()?,
+        };
+        if let SourceItem::Frame(frame) = &item {
+            self.pace(frame);
+        }
+        Some(item)
+    }
+}
+
+impl ReplaySource {
+    /// The `resume_after` the source was opened with.
+    pub fn resume_after(&self) -> Option<u64> {
+        self.resume_after
+    }
+}
