@@ -2,9 +2,9 @@
 //!
 //! It implements Luo, Cordier & Seo, *Similarity of Deforming Meshes Based on Spatio-temporal
 //! Segmentation* (3DOR 2014) as a streaming processor. The modules follow the data flow:
-//! frames ([`mesh`], [`io`]) → strain ([`strain`]) → labels ([`labels`]) → spatio-temporal segments
-//! and key-frame graphs ([`segment`], [`graph`]) → codebook labels ([`codebook`]) → alignment and
-//! live matching ([`align`]) → the threaded runtime ([`pipeline`]). See `ARCHITECTURE.md`.
+//! frames ([`mesh`], [`io`], [`sources`]) → strain ([`strain`]) → labels ([`labels`]) → spatio-temporal
+//! segments and key-frame graphs ([`segment`], [`graph`]) → codebook labels ([`codebook`]) → alignment and
+//! live matching ([`align`]) → the runtime ([`pipeline`]) → events ([`events`]). See `ARCHITECTURE.md`.
 #![deny(missing_docs)]
 
 pub mod align;
@@ -20,5 +20,6 @@ pub mod motion;
 pub mod pipeline;
 pub mod rng;
 pub mod segment;
+pub mod sources;
 pub mod strain;
 pub mod synth;
