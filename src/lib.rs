@@ -8,6 +8,7 @@
 #![deny(missing_docs)]
 
 pub mod align;
+pub mod batch;
 pub mod codebook;
 pub mod config;
 pub mod events;
@@ -18,6 +19,7 @@ pub mod math;
 pub mod mesh;
 pub mod motion;
 pub mod pipeline;
+pub mod render;
 pub mod rng;
 pub mod segment;
 pub mod sources;

@@ -11,9 +11,11 @@ use serde::{Deserialize, Serialize};
 
 use crate::config::{Config, OnError};
 use crate::events::Event;
+use crate::io::ReadError;
 use crate::labels::{LabelError, LabelFrame, Labeler};
 use crate::mesh::{Frame, FrameError, Topology};
 use crate::segment::Segmenter;
+use crate::sources::{SourceError, SourceItem};
 use crate::strain::{StrainFrame, StrainStage};
 
 /// What a source hands the pipeline.
@@ -35,6 +37,41 @@ pub enum Input {
         /// Missing numbers.
         missing: Vec<u64>,
     },
+}
+
+/// A stage output shown to an observer (see [`Pipeline::push_observed`]).
+#[derive(Debug, Clone, Copy)]
+pub enum Observed<'a> {
+    /// A frame's strain (before smoothing).
+    Strain(&'a StrainFrame),
+    /// A frame's labels.
+    Labels(&'a LabelFrame),
+}
+
+impl From<SourceItem> for Input {
+    fn from(item: SourceItem) -> Self {
+        match item {
+            SourceItem::Frame(f) => Input::Frame(f),
+            SourceItem::Gap { after_number, missing } => Input::Gap { after_number, missing },
+            SourceItem::Error(e) => {
+                let origin = match &e {
+                    SourceError::Read { error, .. } | SourceError::Rejected { error, .. } => read_error_origin(error),
+                    SourceError::Late { path, .. } | SourceError::Source { path, .. } => path.clone(),
+                };
+                Input::Error { origin, message: e.to_string() }
+            }
+        }
+    }
+}
+
+fn read_error_origin(e: &ReadError) -> String {
+    match e {
+        ReadError::Io { path, .. } | ReadError::Extension { path } => path.clone(),
+        ReadError::Line { origin, .. } | ReadError::Byte { origin, .. } | ReadError::Content { origin, .. } => {
+            origin.clone()
+        }
+        ReadError::DuplicateNumber { second, .. } => second.clone(),
+    }
 }
 
 /// Why the pipeline cannot start.
@@ -162,6 +199,11 @@ impl SegmentStage {
     pub fn segmenter(&self) -> &Segmenter {
         &self.segmenter
     }
+
+    /// The segmenter, mutably.
+    pub fn segmenter_mut(&mut self) -> &mut Segmenter {
+        &mut self.segmenter
+    }
 }
 
 /// Stages after segmentation (codebook labels, live matching). Without a codebook it passes events through.
@@ -222,15 +264,27 @@ impl Pipeline {
         &self.segments
     }
 
+    /// The segment stage, mutably (to record finished segments in batch commands).
+    pub fn segments_mut(&mut self) -> &mut SegmentStage {
+        &mut self.segments
+    }
+
     /// Processes one input; returns its events. After a stop, inputs are ignored.
     pub fn push(&mut self, input: Input) -> Vec<Event> {
+        self.push_observed(input, &mut |_| {})
+    }
+
+    /// As [`Pipeline::push`], showing `observe` each frame's strain and labels on the way (batch dumps).
+    pub fn push_observed(&mut self, input: Input, observe: &mut dyn FnMut(Observed<'_>)) -> Vec<Event> {
         if self.stopped {
             return Vec::new();
         }
         let mut out = Vec::new();
         match self.front.push(input) {
             FrontOutput::Strain(s) => {
+                observe(Observed::Strain(&s));
                 let l = self.labels.push(s);
+                observe(Observed::Labels(&l));
                 for e in self.segments.push(&l) {
                     out.extend(self.post.push(e));
                 }

@@ -134,6 +134,9 @@ pub struct Segmenter {
     next_id: SegmentId,
     last_frame: Option<u64>,
     counters: SegmentCounters,
+    /// Keep ended significant segments for [`Segmenter::take_finished`] (batch pictures and dumps).
+    record_finished: bool,
+    finished: Vec<Segment>,
     #[serde(skip)]
     scratch: Scratch,
 }
@@ -166,8 +169,21 @@ impl Segmenter {
             next_id: 0,
             last_frame: None,
             counters: SegmentCounters::default(),
+            record_finished: false,
+            finished: Vec::new(),
             scratch: Scratch::default(),
         }
+    }
+
+    /// Keeps every significant segment that ends, with its extent, until [`Segmenter::take_finished`].
+    /// For batch commands (space-time pictures, ST dumps); a live stream leaves it off.
+    pub fn record_finished(&mut self, on: bool) {
+        self.record_finished = on;
+    }
+
+    /// The significant segments that ended since the last call (with `record_finished` on).
+    pub fn take_finished(&mut self) -> Vec<Segment> {
+        std::mem::take(&mut self.finished)
     }
 
     /// Counters so far.
@@ -339,27 +355,12 @@ impl Segmenter {
 
         // 4. Segments live at the previous frame and not continued have ended at p - 1.
         let mut segment_end = false;
-        for &s in &self.live {
+        for s in std::mem::take(&mut self.live) {
             let id = *rename.get(&s).unwrap_or(&s);
             if now_live.binary_search(&id).is_ok() {
                 continue;
             }
-            let Some(seg) = self.segments.get_mut(&id) else { continue };
-            if seg.ended {
-                continue;
-            }
-            seg.ended = true;
-            if seg.significant {
-                segment_end = true;
-                events.push(Event::SegmentEnded {
-                    segment: id,
-                    first: seg.first,
-                    last: seg.last,
-                    extent: seg.extent.len() as u32,
-                });
-            } else {
-                self.counters.noise += 1;
-            }
+            segment_end |= self.end_segment(id, &mut events);
         }
 
         // 5. Segments that reach both floors now start to count.
@@ -395,20 +396,8 @@ impl Segmenter {
     /// Ends the stream: every open segment ends, every pending key frame is emitted.
     pub fn finish(&mut self) -> Vec<Event> {
         let mut events = Vec::new();
-        for &id in &self.live {
-            if let Some(seg) = self.segments.get_mut(&id) {
-                seg.ended = true;
-                if seg.significant {
-                    events.push(Event::SegmentEnded {
-                        segment: id,
-                        first: seg.first,
-                        last: seg.last,
-                        extent: seg.extent.len() as u32,
-                    });
-                } else {
-                    self.counters.noise += 1;
-                }
-            }
+        for id in std::mem::take(&mut self.live) {
+            self.end_segment(id, &mut events);
         }
         self.live.clear();
         self.prev_segment.iter_mut().for_each(|s| *s = NONE);
@@ -416,6 +405,29 @@ impl Segmenter {
         self.emit_ready(now, true, &mut events);
         self.collect_garbage();
         events
+    }
+
+    /// Marks a segment ended; reports it (significant) or counts it (noise). Returns whether it was significant.
+    fn end_segment(&mut self, id: SegmentId, events: &mut Vec<Event>) -> bool {
+        let Some(seg) = self.segments.get_mut(&id) else { return false };
+        if seg.ended {
+            return false;
+        }
+        seg.ended = true;
+        if !seg.significant {
+            self.counters.noise += 1;
+            return false;
+        }
+        events.push(Event::SegmentEnded {
+            segment: id,
+            first: seg.first,
+            last: seg.last,
+            extent: seg.extent.len() as u32,
+        });
+        if self.record_finished {
+            self.finished.push(seg.clone());
+        }
+        true
     }
 
     fn emit_ready(&mut self, now: u64, force_all: bool, events: &mut Vec<Event>) {
