@@ -135,12 +135,14 @@ pub enum BvhError {
         /// What the file has.
         found: String,
     },
-    /// The file ends inside the hierarchy or before the motion data.
-    #[error("{origin}:{line}: file ends while expecting {expected}; the file is truncated or a block is not closed")]
+    /// The hierarchy or the motion header stops before the grammar is satisfied.
+    #[error(
+        "{origin}:{line}: the hierarchy ends here (MOTION or end of file) while expecting {expected}; a block is not closed or the file is truncated"
+    )]
     UnexpectedEnd {
         /// File name.
         origin: String,
-        /// Last line of the file.
+        /// The `MOTION` line, or the last line of the file.
         line: usize,
         /// What the grammar needs.
         expected: String,
@@ -287,7 +289,7 @@ impl<'a> Tokens<'a> {
                 split_braces(word, index + 1, &mut tokens);
             }
         }
-        Self { origin, tokens, at: 0, motion_line, last_line: motion_line.max(1).min(lines.len().max(1)) }
+        Self { origin, tokens, at: 0, motion_line, last_line: (motion_line + 1).min(lines.len()).max(1) }
     }
 
     fn next(&mut self, expected: &str) -> Result<(&'a str, usize), BvhError> {
