@@ -316,8 +316,9 @@ proptest! {
         let bvh = parse_bvh(&text, "chain.bvh").unwrap();
         let pose = bvh.pose(0).unwrap();
         let expected = plain_chain_positions(&offsets, &orders[..n], &angles[..n], root);
-        for j in 0..n {
-            prop_assert!(close(pose.positions[j], expected[j], 1e-9), "joint {j}: {:?} vs {:?}", pose.positions[j], expected[j]);
+        prop_assert_eq!(expected.len(), n);
+        for (j, (got, want)) in pose.positions.iter().zip(&expected).enumerate() {
+            prop_assert!(close(*got, *want, 1e-9), "joint {j}: {got:?} vs {want:?}");
         }
     }
 }
@@ -398,7 +399,10 @@ fn tube_character_is_closed_and_sized_as_asked() {
     ));
 }
 
-fn bindings(bvh: &Bvh) -> (Vec<Vec3>, Vec<[u32; 3]>, Vec<(&'static str, SkinBinding)>) {
+/// Rest positions, faces, and the tube character bound two ways (its own weights, by distance).
+type Bound = (Vec<Vec3>, Vec<[u32; 3]>, Vec<(&'static str, SkinBinding)>);
+
+fn bindings(bvh: &Bvh) -> Bound {
     let character = build_tube_character(bvh, &TubeParams::default()).unwrap();
     let own = SkinBinding::from_weights(bvh, &character.positions, &character.weights).unwrap();
     let by_distance = SkinBinding::bind(bvh, &character.positions, &SkinParams::default()).unwrap();
@@ -570,8 +574,8 @@ fn interpolation_rejects_bad_input() {
         Err(MotionError::PoseVertexCount { pose: 1, expected: 3, found: 2 })
     );
     assert_eq!(interpolate_poses(&[], 4), Err(MotionError::NoPoses));
-    assert_eq!(interpolate_poses(&[a.clone()], 0), Err(MotionError::FramesPerPoseZero));
-    assert_eq!(interpolate_poses(&[a.clone()], 5).unwrap(), vec![a.clone()]);
+    assert_eq!(interpolate_poses(std::slice::from_ref(&a), 0), Err(MotionError::FramesPerPoseZero));
+    assert_eq!(interpolate_poses(std::slice::from_ref(&a), 5).unwrap(), vec![a.clone()]);
     let mut b = a.clone();
     b[2][0] = f64::INFINITY;
     assert_eq!(interpolate_poses(&[a, b], 2), Err(MotionError::NonFinite { what: "key pose 1".into(), vertex: 2 }));

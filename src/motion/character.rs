@@ -1,7 +1,7 @@
 //! A character made of tubes around the bones of a skeleton ([`tube_character`],
 //! [`build_tube_character`]), for skinning motion capture when the user gives no mesh.
 //!
-//! One closed tube per [`Bone`](crate::motion::skeleton::Bone): rings of `segments_around` vertices
+//! One closed tube per [`Bone`]: rings of `segments_around` vertices
 //! from the bone's head to its tail, each end closed by a flat cap (a fan around a centre vertex).
 //! Tubes meeting at a joint are **separate components**, not welded: welding tubes of different
 //! directions and radii needs boolean surgery that adds nothing to strain, and the skinning makes
@@ -36,7 +36,7 @@ pub struct TubeParams {
 }
 
 impl Default for TubeParams {
-    /// About 6,000 triangles for a 27-joint human skeleton (the Bandai Namco takes).
+    /// 6,336 triangles for the 22-joint Bandai Namco skeleton (21 tubes).
     fn default() -> Self {
         Self { radius: 0.03, segments_around: 16, rings_per_radius: 2.0, min_rings: 6, blend_radii: 1.5 }
     }

@@ -11,7 +11,7 @@
 //!
 //! Owns no I/O: meshes come in as positions and faces, frames go out as positions.
 
-use nalgebra::{Isometry3, Point3};
+use nalgebra::Isometry3;
 use rayon::prelude::*;
 
 use crate::math::{Vec3, dot, norm, sub};
@@ -263,13 +263,4 @@ pub fn skin_sequence_with(
     let frames =
         kept.par_iter().map(|&frame| binding.deform(&bvh.pose(frame)?)).collect::<Result<Vec<_>, MotionError>>()?;
     Ok(SkinnedSequence { faces, frames, frame_time: bvh.frame_time * every as f64 })
-}
-
-/// Maps a rest-pose point through joint `joint`'s skinning transform for `pose` (for tests and tools
-/// that place markers on a skinned mesh).
-pub fn rigid_transform(binding: &SkinBinding, pose: &Pose, joint: usize, p: Vec3) -> Option<Vec3> {
-    let world = pose.world.get(joint)?;
-    let inverse = binding.rest_inverse.get(joint)?;
-    let q = (world * inverse).transform_point(&Point3::new(p[0], p[1], p[2]));
-    Some([q.x, q.y, q.z])
 }
