@@ -16,7 +16,7 @@ use strainmatch::motion::bvh::{Axis, Bvh, BvhError, Channel, parse_bvh, read_bvh
 use strainmatch::motion::character::{TubeParams, build_tube_character, tube_character};
 use strainmatch::motion::interpolate::interpolate_poses;
 use strainmatch::motion::skeleton::{BoneEnd, bones, skeleton_size};
-use strainmatch::motion::skin::{SkinBinding, SkinParams, skin_sequence};
+use strainmatch::motion::skin::{BindPose, SkinBinding, SkinParams, skin_sequence};
 
 fn data(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/motion").join(name)
@@ -489,6 +489,37 @@ fn a_bent_elbow_deforms_only_triangles_near_the_elbow() {
         let tip = rest.iter().position(|p| close(*p, [21.0, 0.0, 0.0], 1e-12)).expect("fingertip cap centre");
         assert_close(deformed[tip], [10.0, 11.0, 0.0], 1e-9, name);
     }
+}
+
+#[test]
+fn a_mesh_bound_in_a_frame_pose_is_unchanged_there_and_unbends_in_the_rest_pose() {
+    let bvh = arm();
+    let (rest, _, bindings) = bindings(&bvh);
+    let bent_pose = bvh.pose(2).unwrap();
+    // The tube character as the user would model it with the elbow bent.
+    let bent = bindings[0].1.deform(&bent_pose).unwrap();
+    let params = SkinParams { bind_pose: BindPose::Frame(2), ..SkinParams::default() };
+    let binding = SkinBinding::bind(&bvh, &bent, &params).unwrap();
+    let again = binding.deform(&bent_pose).unwrap();
+    for (v, (a, b)) in again.iter().zip(&bent).enumerate() {
+        assert_close(*a, *b, 1e-12, &format!("vertex {v} in its bind pose"));
+    }
+    // In the rest pose the arm straightens: vertices away from the elbow return to the straight tube.
+    let straight = binding.deform(&bvh.rest_pose()).unwrap();
+    let elbow = Vector3::from(bvh.rest_pose().positions[1]);
+    let mut far = 0;
+    for (v, (a, b)) in straight.iter().zip(&rest).enumerate() {
+        if (Vector3::from(*b) - elbow).norm() > 0.05 * 21.0 + 3.0 * 0.03 * 21.0 {
+            far += 1;
+            assert_close(*a, *b, 1e-9, &format!("vertex {v} straightened"));
+        }
+    }
+    assert!(far > rest.len() / 2);
+    let beyond = SkinParams { bind_pose: BindPose::Frame(9), ..SkinParams::default() };
+    assert_eq!(
+        SkinBinding::bind(&bvh, &bent, &beyond),
+        Err(MotionError::Bvh(BvhError::FrameOutOfRange { frame: 9, frames: 4 }))
+    );
 }
 
 #[test]

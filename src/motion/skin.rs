@@ -11,7 +11,7 @@
 //!
 //! Owns no I/O: meshes come in as positions and faces, frames go out as positions.
 
-use nalgebra::Isometry3;
+use nalgebra::{Isometry3, Point3};
 use rayon::prelude::*;
 
 use crate::math::{Vec3, dot, norm, sub};
@@ -20,18 +20,31 @@ use crate::motion::bvh::Bvh;
 use crate::motion::character::{TubeParams, build_tube_character, smoothstep};
 use crate::motion::skeleton::{Bone, Pose, bones, skeleton_size};
 
-/// How weights fall off with distance to the bones.
+/// The pose a mesh is given in when it is bound by distance.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum BindPose {
+    /// The skeleton's rest pose ([`Bvh::rest_pose`]): every rotation zero.
+    #[default]
+    Rest,
+    /// The pose of this BVH frame (0-based): for skeletons whose rest pose is not a natural one
+    /// (six-channel exports often lie along one axis with the limbs folded onto the spine).
+    Frame(usize),
+}
+
+/// How a mesh is bound by distance to the bones.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SkinParams {
     /// Width of the blend between bones, as a fraction of the skeleton size: a bone whose distance
     /// exceeds the nearest bone's by this much has no influence. 0 binds every vertex to its nearest
     /// bone alone.
     pub blend_width: f64,
+    /// The pose the mesh is in.
+    pub bind_pose: BindPose,
 }
 
 impl Default for SkinParams {
     fn default() -> Self {
-        Self { blend_width: 0.05 }
+        Self { blend_width: 0.05, bind_pose: BindPose::Rest }
     }
 }
 
@@ -43,13 +56,13 @@ pub struct SkinBinding {
     offsets: Vec<u32>,
     /// `(joint, weight)` pairs of every vertex, weights positive and summing to 1 per vertex.
     influences: Vec<(u32, f64)>,
-    /// Inverse rest-pose world transform of every joint.
-    rest_inverse: Vec<Isometry3<f64>>,
+    /// Inverse world transform of every joint in the bind pose.
+    bind_inverse: Vec<Isometry3<f64>>,
 }
 
 impl SkinBinding {
-    /// Binds `rest_positions` (the mesh in the skeleton's rest pose, [`Bvh::rest_pose`]) by distance
-    /// to the bones.
+    /// Binds `rest_positions` (the mesh in the pose [`SkinParams::bind_pose`], by default the
+    /// skeleton's rest pose) by distance to the bones in that pose.
     pub fn bind(bvh: &Bvh, rest_positions: &[Vec3], params: &SkinParams) -> Result<Self, MotionError> {
         if !(params.blend_width.is_finite() && params.blend_width >= 0.0) {
             return Err(MotionError::BadSkinParams(format!(
@@ -58,23 +71,51 @@ impl SkinBinding {
             )));
         }
         check_finite(rest_positions, "mesh")?;
-        let bones = bones(bvh);
+        let mut bones = bones(bvh);
         if bones.is_empty() {
             return Err(MotionError::NoBones);
         }
         let width = params.blend_width * skeleton_size(&bones);
+        let bind = match params.bind_pose {
+            BindPose::Rest => bvh.rest_pose(),
+            BindPose::Frame(frame) => bvh.pose(frame)?,
+        };
+        // Bones are built in the rest pose; carry them rigidly into the bind pose.
+        let rest = bvh.rest_pose();
+        for bone in &mut bones {
+            let to_bind = bind.world[bone.joint] * rest.world[bone.joint].inverse();
+            let map = |p: Vec3| {
+                let q = to_bind.transform_point(&Point3::new(p[0], p[1], p[2]));
+                [q.x, q.y, q.z]
+            };
+            bone.head = map(bone.head);
+            bone.tail = map(bone.tail);
+        }
         let weights: Vec<Vec<(usize, f64)>> =
             rest_positions.par_iter().map(|&p| distance_weights(p, &bones, width)).collect();
-        Self::from_weights(bvh, rest_positions, &weights)
+        Self::with_weights_in_pose(bvh, rest_positions, &weights, &bind)
     }
 
-    /// Binds with given per-vertex `(joint, weight)` lists, normalised here; non-positive weights are
-    /// dropped, and a vertex without a positive weight is an error.
+    /// Binds a rest-pose mesh with given per-vertex `(joint, weight)` lists, normalised here;
+    /// non-positive weights are dropped, and a vertex without a positive weight is an error.
     pub fn from_weights(
         bvh: &Bvh,
         rest_positions: &[Vec3],
         weights: &[Vec<(usize, f64)>],
     ) -> Result<Self, MotionError> {
+        Self::with_weights_in_pose(bvh, rest_positions, weights, &bvh.rest_pose())
+    }
+
+    /// As [`SkinBinding::from_weights`], for a mesh given in the pose `bind` (a pose of `bvh`).
+    pub fn with_weights_in_pose(
+        bvh: &Bvh,
+        rest_positions: &[Vec3],
+        weights: &[Vec<(usize, f64)>],
+        bind: &Pose,
+    ) -> Result<Self, MotionError> {
+        if bind.world.len() != bvh.joints.len() {
+            return Err(MotionError::PoseMismatch { expected: bvh.joints.len(), found: bind.world.len() });
+        }
         check_finite(rest_positions, "mesh")?;
         if weights.len() != rest_positions.len() {
             return Err(MotionError::BadSkinParams(format!(
@@ -104,8 +145,8 @@ impl SkinBinding {
             }
             offsets.push(influences.len() as u32);
         }
-        let rest_inverse = bvh.rest_pose().world.iter().map(|w| w.inverse()).collect();
-        Ok(Self { rest_positions: rest_positions.to_vec(), offsets, influences, rest_inverse })
+        let bind_inverse = bind.world.iter().map(|w| w.inverse()).collect();
+        Ok(Self { rest_positions: rest_positions.to_vec(), offsets, influences, bind_inverse })
     }
 
     /// Number of bound vertices.
@@ -130,14 +171,14 @@ impl SkinBinding {
 
     /// As [`SkinBinding::deform`], writing into `out` (resized to fit).
     pub fn deform_into(&self, pose: &Pose, out: &mut Vec<Vec3>) -> Result<(), MotionError> {
-        if pose.world.len() != self.rest_inverse.len() {
-            return Err(MotionError::PoseMismatch { expected: self.rest_inverse.len(), found: pose.world.len() });
+        if pose.world.len() != self.bind_inverse.len() {
+            return Err(MotionError::PoseMismatch { expected: self.bind_inverse.len(), found: pose.world.len() });
         }
         // Row-major 3×4 skinning matrices M_j · M_j,rest⁻¹.
         let matrices: Vec<[f64; 12]> = pose
             .world
             .iter()
-            .zip(&self.rest_inverse)
+            .zip(&self.bind_inverse)
             .map(|(world, inverse)| {
                 let m = (world * inverse).to_homogeneous();
                 [
