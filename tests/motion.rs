@@ -201,6 +201,36 @@ fn empty_and_truncated_text_are_errors_not_panics() {
     assert!(matches!(err, BvhError::Io { .. }), "{err}");
 }
 
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 256, ..ProptestConfig::default() })]
+
+    /// Truncated or corrupted files give an error or a usable skeleton, never a panic.
+    #[test]
+    fn corrupted_files_never_panic(cut in 0usize..600, at in 0usize..600, junk in "[ {}a-zA-Z0-9.:-]{0,8}") {
+        let text = std::fs::read_to_string(data("arm.bvh")).unwrap();
+        let cut = cut.min(text.len());
+        let at = at.min(cut);
+        let corrupted = format!("{}{}{}", &text[..at], junk, &text[at..cut]);
+        for candidate in [&text[..cut], corrupted.as_str()] {
+            if let Ok(bvh) = parse_bvh(candidate, "fuzz.bvh") {
+                for frame in 0..bvh.frames.len() {
+                    prop_assert!(bvh.pose(frame).is_ok());
+                }
+                let _ = skin_sequence(&bvh, None, 1);
+            }
+        }
+    }
+}
+
+#[test]
+fn absurdly_deep_nesting_is_an_error() {
+    let mut text = String::from("HIERARCHY\n");
+    for j in 0..1000 {
+        text += &format!("{} j{j} {{ OFFSET 0 1 0\n", if j == 0 { "ROOT" } else { "JOINT" });
+    }
+    assert!(matches!(parse_bvh(&text, "deep.bvh"), Err(BvhError::TooDeep { line: 258, max: 256, .. })));
+}
+
 // ---------------------------------------------------------------------------------------------
 // Forward kinematics
 

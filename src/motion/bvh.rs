@@ -229,6 +229,16 @@ pub enum BvhError {
         /// The value.
         value: f64,
     },
+    /// Joints nested deeper than [`MAX_DEPTH`].
+    #[error("{origin}:{line}: joints nest deeper than {max} levels; a BVH skeleton this deep is not a skeleton")]
+    TooDeep {
+        /// File name.
+        origin: String,
+        /// 1-based line.
+        line: usize,
+        /// The limit.
+        max: usize,
+    },
     /// A pose was asked for a frame the file does not have.
     #[error("frame {frame} does not exist: the motion has {frames} frames")]
     FrameOutOfRange {
@@ -248,6 +258,9 @@ pub enum BvhError {
         found: usize,
     },
 }
+
+/// Deepest joint nesting accepted (the parser recurses once per level).
+pub const MAX_DEPTH: usize = 256;
 
 /// Reads and parses the BVH file at `path`.
 pub fn read_bvh(path: impl AsRef<Path>) -> Result<Bvh, BvhError> {
@@ -382,7 +395,7 @@ fn parse_hierarchy(tokens: &mut Tokens<'_>) -> Result<Vec<Joint>, BvhError> {
             return Err(tokens.unexpected(line, "\"ROOT\" or \"MOTION\"", token));
         }
         tokens.next("ROOT")?;
-        parse_joint(tokens, None, &mut joints)?;
+        parse_joint(tokens, &mut joints)?;
         any_root = true;
     }
     if !any_root {
@@ -395,8 +408,42 @@ fn parse_hierarchy(tokens: &mut Tokens<'_>) -> Result<Vec<Joint>, BvhError> {
     Ok(joints)
 }
 
-/// Parses a joint after its `ROOT` / `JOINT` keyword: name, braces, offset, channels, children.
-fn parse_joint(tokens: &mut Tokens<'_>, parent: Option<usize>, joints: &mut Vec<Joint>) -> Result<(), BvhError> {
+/// Parses a root joint after its `ROOT` keyword, with all its descendants. Iterative (an explicit
+/// stack of open joints), so that nesting depth costs heap, not stack.
+fn parse_joint(tokens: &mut Tokens<'_>, joints: &mut Vec<Joint>) -> Result<(), BvhError> {
+    let mut open = vec![joint_header(tokens, None, joints)?];
+    while let Some(&index) = open.last() {
+        let (token, line) = tokens.next("\"JOINT\", \"End Site\" or \"}\"")?;
+        if token == "}" {
+            open.pop();
+        } else if token.eq_ignore_ascii_case("JOINT") {
+            if open.len() >= MAX_DEPTH {
+                return Err(BvhError::TooDeep { origin: tokens.origin.to_string(), line, max: MAX_DEPTH });
+            }
+            open.push(joint_header(tokens, Some(index), joints)?);
+        } else if token.eq_ignore_ascii_case("End") {
+            tokens.expect("Site")?;
+            tokens.expect("{")?;
+            tokens.expect("OFFSET")?;
+            let end = [tokens.number("End Site x")?, tokens.number("End Site y")?, tokens.number("End Site z")?];
+            tokens.expect("}")?;
+            if joints[index].end_site.is_some() {
+                return Err(BvhError::DuplicateEndSite {
+                    origin: tokens.origin.to_string(),
+                    line,
+                    joint: joints[index].name.clone(),
+                });
+            }
+            joints[index].end_site = Some(end);
+        } else {
+            return Err(tokens.unexpected(line, "\"JOINT\", \"End Site\" or \"}\"", token));
+        }
+    }
+    Ok(())
+}
+
+/// Parses a joint's name, `{`, `OFFSET` and optional `CHANNELS`; appends the joint and returns its index.
+fn joint_header(tokens: &mut Tokens<'_>, parent: Option<usize>, joints: &mut Vec<Joint>) -> Result<usize, BvhError> {
     let (name, line) = tokens.next("a joint name")?;
     if name == "{" || name == "}" {
         return Err(tokens.unexpected(line, "a joint name", name));
@@ -404,12 +451,10 @@ fn parse_joint(tokens: &mut Tokens<'_>, parent: Option<usize>, joints: &mut Vec<
     tokens.expect("{")?;
     tokens.expect("OFFSET")?;
     let offset = [tokens.number("OFFSET x")?, tokens.number("OFFSET y")?, tokens.number("OFFSET z")?];
-    let index = joints.len();
-    joints.push(Joint { name: name.to_string(), parent, offset, channels: Vec::new(), end_site: None });
+    let mut channels = Vec::new();
     if tokens.peek().is_some_and(|(t, _)| t.eq_ignore_ascii_case("CHANNELS")) {
         tokens.next("CHANNELS")?;
         let (count, _) = tokens.count("number of channels")?;
-        let mut channels = Vec::with_capacity(count.min(6));
         for _ in 0..count {
             let (token, line) = tokens.next("a channel name")?;
             let channel = Channel::parse(token).ok_or_else(|| BvhError::UnknownChannel {
@@ -427,32 +472,9 @@ fn parse_joint(tokens: &mut Tokens<'_>, parent: Option<usize>, joints: &mut Vec<
             }
             channels.push(channel);
         }
-        joints[index].channels = channels;
     }
-    loop {
-        let (token, line) = tokens.next("\"JOINT\", \"End Site\" or \"}\"")?;
-        if token == "}" {
-            return Ok(());
-        } else if token.eq_ignore_ascii_case("JOINT") {
-            parse_joint(tokens, Some(index), joints)?;
-        } else if token.eq_ignore_ascii_case("End") {
-            tokens.expect("Site")?;
-            tokens.expect("{")?;
-            tokens.expect("OFFSET")?;
-            let end = [tokens.number("End Site x")?, tokens.number("End Site y")?, tokens.number("End Site z")?];
-            tokens.expect("}")?;
-            if joints[index].end_site.is_some() {
-                return Err(BvhError::DuplicateEndSite {
-                    origin: tokens.origin.to_string(),
-                    line,
-                    joint: name.to_string(),
-                });
-            }
-            joints[index].end_site = Some(end);
-        } else {
-            return Err(tokens.unexpected(line, "\"JOINT\", \"End Site\" or \"}\"", token));
-        }
-    }
+    joints.push(Joint { name: name.to_string(), parent, offset, channels, end_site: None });
+    Ok(joints.len() - 1)
 }
 
 /// Parses `MOTION`, `Frames:`, `Frame Time:` and the frame lines.
