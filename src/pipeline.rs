@@ -130,12 +130,12 @@ impl FrontStage {
         };
         match input {
             Input::Frame(frame) => {
-                if let Some(prev) = self.last_index {
-                    if frame.index <= prev || self.last_time.is_some_and(|t| frame.time < t) {
-                        let err =
-                            FrameError::OutOfOrder { origin: frame.origin.clone(), index: frame.index, previous: prev };
-                        return reject(self, frame.origin, err.to_string());
-                    }
+                if let Some(prev) = self.last_index
+                    && (frame.index <= prev || self.last_time.is_some_and(|t| frame.time < t))
+                {
+                    let err =
+                        FrameError::OutOfOrder { origin: frame.origin.clone(), index: frame.index, previous: prev };
+                    return reject(self, frame.origin, err.to_string());
                 }
                 if let Err(err) = self.topology.check_frame(&frame) {
                     return reject(self, frame.origin.clone(), err.to_string());

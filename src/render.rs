@@ -222,8 +222,8 @@ pub fn space_time_image(
             a[3] += 1;
         }
         for (r, a) in acc.iter().enumerate() {
-            if a[3] > 0 {
-                let c = [(a[0] / a[3]) as u8, (a[1] / a[3]) as u8, (a[2] / a[3]) as u8];
+            if let Some(red) = a[0].checked_div(a[3]) {
+                let c = [red as u8, (a[1] / a[3]) as u8, (a[2] / a[3]) as u8];
                 img.fill(p * col_w, r, col_w, 1, c);
             }
         }

@@ -240,7 +240,7 @@ fn compute_body(k: &mut StrainKernel, strain: &mut [f64], areas: &mut [f64]) -> 
         let prev_ok = prev_norm[t] > 0.0;
         let e = excess_from_cauchy(c11, c22, c33, c12, c13, c23);
         // NaN and values above the cap both fail `e <= cap`.
-        let over = !(e <= cap);
+        let over = e.is_nan() | (e > cap);
         let e = if over { cap } else { e };
         let counted_prev = prev_ok & has_previous;
         strain[t] = if counted_prev { e } else { 0.0 };

@@ -22,6 +22,12 @@ struct BatchSegment {
 /// A key-frame graph as plain data: node (deformed?, triangle count, smallest triangle), sorted edges.
 type PlainGraph = (Vec<(bool, u32, u32)>, BTreeSet<(u32, u32)>);
 
+/// Significant segments as (first, last, extent size).
+type PlainSegments = Vec<(usize, usize, usize)>;
+
+/// Key frames with their graphs.
+type PlainKeyFrames = Vec<(usize, PlainGraph)>;
+
 /// Triangle adjacency by brute force over shared edges (independent of `Topology`'s).
 fn neighbours(faces: &[[u32; 3]]) -> Vec<Vec<u32>> {
     let edges = |f: &[u32; 3]| -> Vec<(u32, u32)> {
@@ -112,11 +118,7 @@ fn batch_graph(nb: &[Vec<u32>], st: &[bool]) -> PlainGraph {
 }
 
 /// The batch definition: significant segments, key frames and their graphs.
-fn batch(
-    faces: &[[u32; 3]],
-    mask: &[Vec<bool>],
-    settings: &SegmentSettings,
-) -> (Vec<(usize, usize, usize)>, Vec<(usize, PlainGraph)>, usize) {
+fn batch(faces: &[[u32; 3]], mask: &[Vec<bool>], settings: &SegmentSettings) -> (PlainSegments, PlainKeyFrames, usize) {
     let nb = neighbours(faces);
     let n = faces.len();
     let all = batch_segments(&nb, mask);
@@ -157,7 +159,7 @@ fn online(
     nverts: usize,
     mask: &[Vec<bool>],
     settings: &SegmentSettings,
-) -> (Vec<(usize, usize, usize)>, Vec<(usize, PlainGraph)>) {
+) -> (PlainSegments, PlainKeyFrames) {
     let topo = Topology::new(nverts, faces.to_vec()).unwrap();
     let mut seg = Segmenter::new(&topo, settings);
     let mut events = Vec::new();
