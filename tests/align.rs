@@ -8,7 +8,7 @@ use proptest::prelude::*;
 use serde::Deserialize;
 use strainmatch::align::{
     Affinity, AlignError, EmbeddingScoring, LiveMatcher, LiveReference, Normalisation, Scoring, Symbol, align_symbols,
-    self_score, similarity, similarity_matrix, smith_waterman, smith_waterman_score,
+    self_score, similarity, similarity_matrix, smith_waterman_score,
 };
 use strainmatch::rng::SplitMix64;
 
@@ -97,9 +97,12 @@ fn smith_waterman_equals_biopython_on_every_fixture() {
 // ---------------------------------------------------------------------------------------------------
 // A plain oracle, and generators
 
+/// First and last aligned position of A, and of B (inclusive).
+type Spans = ((usize, usize), (usize, usize));
+
 /// Full-matrix Smith-Waterman, written independently of the crate: returns the score and, for the first
 /// maximum in row-major order, the traceback spans (diagonal, then up, then left).
-fn naive_sw(a: &[Symbol], b: &[Symbol], scoring: &Scoring) -> (f64, Option<((usize, usize), (usize, usize))>) {
+fn naive_sw(a: &[Symbol], b: &[Symbol], scoring: &Scoring) -> (f64, Option<Spans>) {
     let (n, m, gap) = (a.len(), b.len(), scoring.gap());
     let mut h = vec![vec![0.0f64; m + 1]; n + 1];
     let mut best = (0.0, 0, 0);
@@ -219,7 +222,7 @@ proptest! {
     ) {
         let mut rng = SplitMix64::new(seed);
         let scoring = random_label_scoring(&mut rng, k, from_centres);
-        let count = 1 + rng.below(11) as usize; // up to 11 references: more than one lane group
+        let count = 1 + rng.below(40) as usize; // up to 40 references: several lane groups
         let refs: Vec<LiveReference> = (0..count)
             .map(|r| {
                 let len = rng.below(16) as usize;
@@ -307,10 +310,11 @@ fn rho_is_one_for_a_rigidly_moved_copy_of_the_embedding_space() {
     let names: Vec<String> = vec!["a".into(), "b".into(), "c".into()];
     let m0 = similarity_matrix(&seqs, &names, &sc, Normalisation::Geometric).unwrap();
     let m1 = similarity_matrix(&moved, &names, &msc, Normalisation::Geometric).unwrap();
-    for i in 0..3 {
+    for (i, moved_i) in moved.iter().enumerate() {
         assert!(close(m0.rho[i][i], 1.0, 1e-12));
-        // Each sequence against its moved copy, both embedded in the moved space by the moved codebook.
-        let both = vec![moved[i].clone(), moved[i].clone()];
+        // A rigidly moved mesh gives the same key frames, hence the same symbols under one codebook: at this
+        // level its copy is the sequence itself (the mesh-level check belongs to the end-to-end tests).
+        let both = vec![moved_i.clone(), moved_i.clone()];
         let m = similarity_matrix(&both, &names, &msc, Normalisation::Geometric).unwrap();
         assert!(close(m.rho[0][1], 1.0, 1e-12), "ρ(A, moved A) = {}", m.rho[0][1]);
         for j in 0..3 {

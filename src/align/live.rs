@@ -23,7 +23,7 @@ use super::sw::{cell, keep_max, smith_waterman, smith_waterman_score};
 use super::{AlignError, Scoring, Symbol};
 
 /// References scored together by the label kernel (one lane each).
-pub const LANES: usize = 8;
+pub const LANES: usize = 16;
 
 /// A reference sequence of the codebook.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -89,13 +89,13 @@ impl GrowingRow {
 
     /// Adds live row `t` (symbol `x`). Start propagation follows the traceback's preferences exactly
     /// (diagonal, up, left; a diagonal step from a zero cell starts the path).
-    fn push(&mut self, t: usize, x: &Symbol, reference: &[Symbol], scoring: &Scoring) {
-        let gap = scoring.gap();
+    /// `score(j)` is the affinity of the live symbol with reference item `j`.
+    fn push(&mut self, t: usize, score: impl Fn(usize) -> f64, gap: f64) {
         let (mut diag, mut diag_start) = (0.0, (0, 0));
         let (mut left, mut left_start) = (0.0, (0, 0));
-        for (j, y) in reference.iter().enumerate() {
+        for j in 0..self.h.len() - 1 {
             let (up, up_start) = (self.h[j + 1], self.start[j + 1]);
-            let s = scoring.score(x, y);
+            let s = score(j);
             let v = cell(diag, up, left, s, gap);
             let start = if v > 0.0 && v == diag + s {
                 if diag > 0.0 { diag_start } else { (t, j) }
@@ -266,8 +266,43 @@ impl LabelKernel {
 }
 
 /// The lane-parallel DP of one group: rows are the window's slots, `h` is the previous row (`H(i−1, 1..)`).
-#[inline(never)]
+///
+/// Dispatches at run time to a copy compiled for AVX2 when the CPU has it (twice the lanes per
+/// instruction of the SSE2 baseline). Both copies perform the same IEEE additions and comparisons (no FMA
+/// is enabled, and LLVM never contracts without it), so the result is bit-identical either way.
 fn group_dp(slots: &[usize], profile: &[[f64; LANES]], len: usize, gap: f64, h: &mut [[f64; LANES]]) -> [f64; LANES] {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked just above), the only requirement of `group_dp_avx2`.
+            return unsafe { group_dp_avx2(slots, profile, len, gap, h) };
+        }
+    }
+    group_dp_generic(slots, profile, len, gap, h)
+}
+
+/// [`group_dp_generic`] compiled with AVX2 enabled.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn group_dp_avx2(
+    slots: &[usize],
+    profile: &[[f64; LANES]],
+    len: usize,
+    gap: f64,
+    h: &mut [[f64; LANES]],
+) -> [f64; LANES] {
+    group_dp_generic(slots, profile, len, gap, h)
+}
+
+/// The kernel body, inlined into each target-feature copy.
+#[inline(always)]
+fn group_dp_generic(
+    slots: &[usize],
+    profile: &[[f64; LANES]],
+    len: usize,
+    gap: f64,
+    h: &mut [[f64; LANES]],
+) -> [f64; LANES] {
     let mut best = [0.0f64; LANES];
     for &slot in slots {
         let prow = &profile[slot * len..(slot + 1) * len];
@@ -432,8 +467,27 @@ impl LiveMatcher {
         self.pushed += 1;
         let mut deltas = vec![0.0; self.references.len()];
         let (window_start, live_len, live_self) = if self.window == 0 {
+            let gap = self.scoring.gap();
+            // With labels, the live symbol's affinity row once, instead of a lookup through `Scoring` per cell.
+            let label_row = match (&self.scoring, &symbol) {
+                (Scoring::Labels(a), Symbol::Label(x)) => {
+                    let k = a.k();
+                    a.values().get(*x as usize * k..(*x as usize + 1) * k)
+                }
+                _ => None,
+            };
             for ((g, r), d) in self.growing.iter_mut().zip(&self.references).zip(deltas.iter_mut()) {
-                g.push(t, &symbol, &r.symbols, &self.scoring);
+                match label_row {
+                    Some(row) => g.push(
+                        t,
+                        |j| match &r.symbols[j] {
+                            Symbol::Label(y) => row.get(*y as usize).copied().unwrap_or(f64::NEG_INFINITY),
+                            Symbol::Embedding(_) => f64::NEG_INFINITY,
+                        },
+                        gap,
+                    ),
+                    None => g.push(t, |j| self.scoring.score(&symbol, &r.symbols[j]), gap),
+                }
                 *d = g.best.map_or(0.0, |b| b.score);
             }
             self.live_self.push(&symbol, &self.scoring);

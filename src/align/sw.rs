@@ -108,11 +108,11 @@ pub fn smith_waterman_score(n: usize, m: usize, score: impl Fn(usize, usize) -> 
     for i in 0..n {
         let mut diag = 0.0;
         let mut left = 0.0;
-        for j in 1..=m {
-            let up = row[j];
-            let v = cell(diag, up, left, score(i, j - 1), gap);
+        for (j, h) in row[1..].iter_mut().enumerate() {
+            let up = *h;
+            let v = cell(diag, up, left, score(i, j), gap);
             diag = up;
-            row[j] = v;
+            *h = v;
             left = v;
             best = keep_max(best, v);
         }
