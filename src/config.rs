@@ -393,17 +393,11 @@ impl Default for CheckpointSettings {
 }
 
 /// `[events]`: what goes into the event stream.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct EventSettings {
     /// Emit a `frame` event for every frame (σ, deformed count, degenerate counts).
     pub frames: bool,
-}
-
-impl Default for EventSettings {
-    fn default() -> Self {
-        Self { frames: false }
-    }
 }
 
 /// The whole configuration. `Config::default()` equals `config/default.toml` (a test checks it).

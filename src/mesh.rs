@@ -228,16 +228,17 @@ impl Topology {
                 });
             }
         }
-        if let Some(faces) = &frame.faces {
-            if !Arc::ptr_eq(faces, &self.faces) && faces.as_slice() != self.faces.as_slice() {
-                let detail = if faces.len() != self.faces.len() {
-                    format!("{} faces, the sequence has {}", faces.len(), self.faces.len())
-                } else {
-                    let f = faces.iter().zip(self.faces.iter()).position(|(a, b)| a != b).unwrap_or(0);
-                    format!("face {f} is {:?}, the sequence has {:?}", faces[f], self.faces[f])
-                };
-                return Err(FrameError::FacesChanged { origin: frame.origin.clone(), index: frame.index, detail });
-            }
+        if let Some(faces) = &frame.faces
+            && !Arc::ptr_eq(faces, &self.faces)
+            && faces.as_slice() != self.faces.as_slice()
+        {
+            let detail = if faces.len() != self.faces.len() {
+                format!("{} faces, the sequence has {}", faces.len(), self.faces.len())
+            } else {
+                let f = faces.iter().zip(self.faces.iter()).position(|(a, b)| a != b).unwrap_or(0);
+                format!("face {f} is {:?}, the sequence has {:?}", faces[f], self.faces[f])
+            };
+            return Err(FrameError::FacesChanged { origin: frame.origin.clone(), index: frame.index, detail });
         }
         Ok(())
     }
