@@ -364,6 +364,7 @@ impl TryFrom<LiveMatcherState> for LiveMatcher {
     fn try_from(s: LiveMatcherState) -> Result<Self, AlignError> {
         let mut m = LiveMatcher::new(s.references, s.scoring, s.window, s.top)?.with_normalisation(s.normalisation);
         let bad = |what: &str| Err(AlignError::BadState(what.into()));
+        // The reference self-scores are recomputed by `new`; the stored ones must agree in number.
         if s.ref_self.len() != m.references.len() {
             return bad("one self-score per reference expected");
         }
@@ -394,7 +395,6 @@ impl TryFrom<LiveMatcherState> for LiveMatcher {
             m.growing = s.growing;
             m.live_self = s.live_self;
         }
-        m.ref_self = s.ref_self;
         m.recent = s.recent;
         m.pushed = s.pushed;
         Ok(m)

@@ -1,11 +1,32 @@
 //! Alignment of key-frame symbol sequences (paper 5.2 and 6, DESIGN §2.8): the affinity between symbols,
 //! Smith-Waterman with traceback ([`sw`]), the similarity ρ and the batch similarity matrix
-//! ([`similarity`]), and the sliding live matcher ([`live`]).
+//! ([`mod@similarity`]), and the sliding live matcher ([`live`]).
 //!
 //! This module owns the *scoring* of two key frames: either by their k-means labels through the affinity
 //! matrix `A = D̄ − D` ([`Affinity`], the paper), or by the distance between their projected embeddings
 //! (`D̄ − ‖x − y‖₂`, [`EmbeddingScoring`], DESIGN §2.9 `alignment.symbols = "embeddings"`). It does not
 //! compute labels or embeddings (that is the codebook's job) and does no I/O.
+//!
+//! ```
+//! use strainmatch::align::{Affinity, LiveMatcher, LiveReference, Scoring, Symbol};
+//!
+//! let centres = vec![vec![0.0, 0.0], vec![1.0, 0.0], vec![0.0, 2.0]];
+//! let scoring = Scoring::Labels(Affinity::from_centres(&centres)?);
+//! let labels = |xs: &[u32]| xs.iter().map(|&x| Symbol::Label(x)).collect::<Vec<_>>();
+//! let references = vec![
+//!     LiveReference { name: "walk".into(), symbols: labels(&[0, 1, 0, 1, 0, 1]) },
+//!     LiveReference { name: "jump".into(), symbols: labels(&[2, 2, 1, 2, 2, 1]) },
+//! ];
+//! let mut matcher = LiveMatcher::new(references, scoring, 4, 1)?;
+//! let mut update = None;
+//! for x in [2, 2, 1, 2] {
+//!     update = Some(matcher.push(Symbol::Label(x))?);
+//! }
+//! let best = &update.unwrap().best[0];
+//! assert_eq!(best.name, "jump");
+//! assert_eq!((best.live_span, best.ref_span), ((0, 3), (0, 3)));
+//! # Ok::<(), strainmatch::align::AlignError>(())
+//! ```
 
 use serde::{Deserialize, Serialize};
 
@@ -42,7 +63,7 @@ pub enum AlignError {
     /// A value that must be finite is not.
     #[error("{what} is not finite ({value}): check the codebook or the configuration that produced it")]
     NotFinite {
-        /// Which value (e.g. "centre 2 coordinate 0", "affinity[1][3]").
+        /// Which value (e.g. `centre 2 coordinate 0`, `affinity[1][3]`).
         what: String,
         /// The value.
         value: f64,
