@@ -8,7 +8,7 @@ use std::hint::black_box;
 use criterion::{Criterion, criterion_group, criterion_main};
 use strainmatch::align::{
     Affinity, EmbeddingScoring, LiveMatcher, LiveReference, Normalisation, Scoring, Symbol, align_symbols,
-    similarity_matrix,
+    similarity_matrix, smith_waterman_score,
 };
 use strainmatch::rng::SplitMix64;
 
@@ -45,6 +45,18 @@ fn live_key_frame(c: &mut Criterion) {
             })
         });
     }
+
+    // Baseline for the ratio: a plain score-only Smith-Waterman of the 64-label window against each
+    // reference, one after the other (what the kernel computes, lane by lane).
+    let window: Vec<Symbol> = stream[..64].to_vec();
+    let gap = scoring.gap();
+    c.bench_function("baseline: scalar smith_waterman_score, 64 x 200 labels x 1000 refs", |b| {
+        b.iter(|| {
+            refs.iter()
+                .map(|r| smith_waterman_score(64, 200, |i, j| scoring.score(&window[i], &r.symbols[j]), gap))
+                .fold(0.0, f64::max)
+        })
+    });
 
     // Embeddings (dimension 8) take the generic path: same sizes, fewer references.
     let centres: Vec<Vec<f64>> = (0..K).map(|_| (0..8).map(|_| rng.normal()).collect()).collect();
