@@ -397,3 +397,20 @@ fn live_view_switches_reference_soon_after_the_motion_changes() {
     assert!(switched <= 5, "switched {switched} key frames after the change: {best:?}");
     assert!(best[30 + switched..].iter().all(|n| n == "jump"), "{best:?}");
 }
+
+#[test]
+fn scoring_from_settings_follows_the_alignment_section() {
+    let centres = vec![vec![0.0, 0.0], vec![3.0, 4.0]];
+    // D = [[0, 5], [5, 0]], D̄ = 2.5: A = [[2.5, −2.5], [−2.5, 2.5]], ε = β·D̄.
+    let mut settings = strainmatch::config::AlignmentSettings::default();
+    settings.beta = 0.2;
+    let Scoring::Labels(a) = Scoring::from_settings(&centres, &settings).unwrap() else { panic!("labels expected") };
+    assert_eq!((a.get(0, 0), a.get(0, 1), a.mean_distance()), (Some(2.5), Some(-2.5), Some(2.5)));
+    assert!(close(a.gap(), 0.5, 1e-15));
+    settings.symbols = "embeddings".into();
+    let Scoring::Embeddings(e) = Scoring::from_settings(&centres, &settings).unwrap() else { panic!("embeddings") };
+    assert_eq!((e.dim(), e.mean_distance()), (2, 2.5));
+    let s = Scoring::Embeddings(e);
+    assert_eq!(s.score(&Symbol::Embedding(vec![0.0, 0.0]), &Symbol::Embedding(vec![0.0, 1.0])), 1.5);
+    assert_eq!(Scoring::from_settings(&[], &settings), Err(AlignError::NoCentres));
+}
