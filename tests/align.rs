@@ -402,8 +402,7 @@ fn live_view_switches_reference_soon_after_the_motion_changes() {
 fn scoring_from_settings_follows_the_alignment_section() {
     let centres = vec![vec![0.0, 0.0], vec![3.0, 4.0]];
     // D = [[0, 5], [5, 0]], D̄ = 2.5: A = [[2.5, −2.5], [−2.5, 2.5]], ε = β·D̄.
-    let mut settings = strainmatch::config::AlignmentSettings::default();
-    settings.beta = 0.2;
+    let mut settings = strainmatch::config::AlignmentSettings { beta: 0.2, ..Default::default() };
     let Scoring::Labels(a) = Scoring::from_settings(&centres, &settings).unwrap() else { panic!("labels expected") };
     assert_eq!((a.get(0, 0), a.get(0, 1), a.mean_distance()), (Some(2.5), Some(-2.5), Some(2.5)));
     assert!(close(a.gap(), 0.5, 1e-15));
