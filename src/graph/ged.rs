@@ -1,1 +1,0 @@
-//! Graph edit distance (filled in by the GED work).
