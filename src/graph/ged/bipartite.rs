@@ -22,8 +22,8 @@ pub(crate) fn bipartite_path(a: &Compact, b: &Compact, cost: &CostModel) -> Edit
     for i in 0..n1 {
         let row = &mut c[i * n..(i + 1) * n];
         let di = a.degree(i) as f64;
-        for j in 0..n2 {
-            row[j] = cost.substitution(a.kinds[i], b.kinds[j]) + EDGE_WEIGHT * star_distance(a, i, b, j);
+        for (j, entry) in row[..n2].iter_mut().enumerate() {
+            *entry = cost.substitution(a.kinds[i], b.kinds[j]) + EDGE_WEIGHT * star_distance(a, i, b, j);
         }
         for k in 0..n1 {
             row[n2 + k] = if k == i { 1.0 + EDGE_WEIGHT * di } else { FORBIDDEN };
@@ -31,8 +31,8 @@ pub(crate) fn bipartite_path(a: &Compact, b: &Compact, cost: &CostModel) -> Edit
     }
     for k in 0..n2 {
         let row = &mut c[(n1 + k) * n..(n1 + k + 1) * n];
-        for j in 0..n2 {
-            row[j] = if j == k { 1.0 + EDGE_WEIGHT * b.degree(j) as f64 } else { FORBIDDEN };
+        for (j, entry) in row[..n2].iter_mut().enumerate() {
+            *entry = if j == k { 1.0 + EDGE_WEIGHT * b.degree(j) as f64 } else { FORBIDDEN };
         }
         // Dummy-to-dummy entries stay 0.
     }
