@@ -1,6 +1,6 @@
 //! The codebook (paper 5.1, DESIGN §2.7): key-frame graphs → GED embedding against prototypes → PCA →
 //! nearest k-means centre. [`Codebook::train`] builds one from reference sequences; [`Codebook::label`]
-//! labels a new graph; the JSON file format and its validation are in [`file`].
+//! labels a new graph; the JSON file format and its validation are in [`mod@file`].
 //!
 //! This module owns training and labelling. It does not align label sequences (that is
 //! [`crate::align`], which reads [`Codebook::d`], [`Codebook::d_bar`] and the reference sequences), and
