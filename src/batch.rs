@@ -4,7 +4,17 @@
 //!
 //! This module reads recordings through [`ReplaySource`]; it writes nothing (the CLI does).
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use rayon::prelude::*;
+use serde::Serialize;
+
+use crate::align::similarity::{align_symbols, self_score, similarity_matrix};
+use crate::align::{AlignError, Alignment, Normalisation, Scoring, Symbol};
+use crate::codebook::{Codebook, CodebookError, ReferenceSequence, TrainingSequence, train_pair};
+use crate::graph::ged::ProgressFn;
+use crate::pipeline::reference_symbols;
 
 use crate::config::{Config, SigmaPolicy};
 use crate::events::{Event, KeyFrame};
@@ -40,6 +50,12 @@ pub enum BatchError {
     /// The pipeline cannot be built with this configuration.
     #[error(transparent)]
     Pipeline(#[from] PipelineError),
+    /// Training or loading a codebook failed.
+    #[error(transparent)]
+    Codebook(#[from] CodebookError),
+    /// Alignment failed.
+    #[error(transparent)]
+    Align(#[from] AlignError),
 }
 
 /// What to keep of a segmented sequence besides its events.
@@ -212,4 +228,203 @@ pub fn segment_sequence(
         }
     }
     Ok(run)
+}
+
+/// A sequence's key frames as codebook training input.
+pub fn training_sequence(run: &SequenceRun) -> TrainingSequence {
+    let keys = run.key_frames();
+    TrainingSequence {
+        name: run.name.clone(),
+        graphs: keys.iter().map(|k| k.graph.clone()).collect(),
+        frames: keys.iter().map(|k| k.frame).collect(),
+        times: keys.iter().map(|k| k.time).collect(),
+    }
+}
+
+/// Segments several recordings (in parallel over recordings); `progress(done, total)` after each.
+pub fn segment_all(
+    paths: &[PathBuf],
+    config: &Config,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Result<Vec<SequenceRun>, BatchError> {
+    let done = AtomicUsize::new(0);
+    paths
+        .par_iter()
+        .map(|p| {
+            let run = segment_sequence(p, config, Keep::default(), &mut |_, _| {});
+            progress(done.fetch_add(1, Ordering::Relaxed) + 1, paths.len());
+            run
+        })
+        .collect()
+}
+
+/// Trains one codebook over the key frames of `runs` (the `library` mode).
+pub fn build_codebook(
+    runs: &[SequenceRun],
+    config: &Config,
+    progress: Option<&ProgressFn<'_>>,
+) -> Result<Codebook, BatchError> {
+    let training: Vec<TrainingSequence> = runs.iter().map(training_sequence).collect();
+    Ok(Codebook::train_with_progress(&training, &config.ged, &config.codebook, progress)?)
+}
+
+/// One aligned pair of key frames, as frames and times of both sequences.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct AlignedKeyFrames {
+    /// Frame index in the first sequence.
+    pub a_frame: u64,
+    /// Its time.
+    pub a_time: f64,
+    /// Frame index in the second sequence.
+    pub b_frame: u64,
+    /// Its time.
+    pub b_time: f64,
+}
+
+/// One pair of the similarity matrix, explained.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PairReport {
+    /// First sequence (index).
+    pub a: usize,
+    /// Second sequence.
+    pub b: usize,
+    /// Smith-Waterman score.
+    pub delta: f64,
+    /// Similarity.
+    pub rho: f64,
+    /// Gaps inside the alignment.
+    pub gaps: usize,
+    /// The temporal alignment.
+    pub aligned: Vec<AlignedKeyFrames>,
+    /// The pair's own centre distances (pairwise mode only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub d: Option<Vec<Vec<f64>>>,
+}
+
+/// A sequence's label sequence with its key-frame frames and times.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct LabelledSequence {
+    /// Name.
+    pub name: String,
+    /// Cluster label per key frame (library mode; in pairwise mode each pair has its own labels).
+    pub labels: Vec<usize>,
+    /// Key-frame frame indices.
+    pub frames: Vec<u64>,
+    /// Key-frame times.
+    pub times: Vec<f64>,
+}
+
+/// The similarity matrix over a set of sequences with everything needed to explain it.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SimilarityReport {
+    /// `library` or `pairwise`.
+    pub mode: String,
+    /// Sequence names, in matrix order.
+    pub names: Vec<String>,
+    /// ρ.
+    pub rho: Vec<Vec<f64>>,
+    /// δ (diagonal: self-scores).
+    pub delta: Vec<Vec<f64>>,
+    /// Per sequence: labels and key frames.
+    pub sequences: Vec<LabelledSequence>,
+    /// Centre distances D of the library codebook (library mode).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub d: Option<Vec<Vec<f64>>>,
+    /// Mean centre distance D̄ (library mode).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub d_bar: Option<f64>,
+    /// Every pair `a < b`.
+    pub pairs: Vec<PairReport>,
+}
+
+fn aligned_frames(alignment: &Alignment, a: &ReferenceSequence, b: &ReferenceSequence) -> Vec<AlignedKeyFrames> {
+    alignment
+        .pairs
+        .iter()
+        .map(|&(i, j)| AlignedKeyFrames { a_frame: a.frames[i], a_time: a.times[i], b_frame: b.frames[j], b_time: b.times[j] })
+        .collect()
+}
+
+fn normalisation(config: &Config) -> Normalisation {
+    config.alignment.normalize.parse().unwrap_or(Normalisation::Geometric)
+}
+
+/// The similarity matrix of segmented sequences, in `codebook.mode` (`library` or `pairwise`).
+pub fn similarity(runs: &[SequenceRun], config: &Config) -> Result<SimilarityReport, BatchError> {
+    let embeddings = config.alignment.symbols == "embeddings";
+    let names: Vec<String> = runs.iter().map(|r| r.name.clone()).collect();
+    let n = runs.len();
+    if config.codebook.mode == "pairwise" {
+        let training: Vec<TrainingSequence> = runs.iter().map(training_sequence).collect();
+        let index: Vec<(usize, usize)> = (0..n).flat_map(|a| (a + 1..n).map(move |b| (a, b))).collect();
+        let pairs: Vec<PairReport> = index
+            .par_iter()
+            .map(|&(a, b)| -> Result<PairReport, BatchError> {
+                let cb = train_pair(&training[a], &training[b], &config.ged, &config.codebook)?;
+                let scoring = Scoring::from_settings(&cb.centres, &config.alignment)?;
+                let (ra, rb) = (&cb.references[0], &cb.references[1]);
+                let (sa, sb) = (reference_symbols(ra, embeddings), reference_symbols(rb, embeddings));
+                let al = align_symbols(&sa, &sb, &scoring);
+                let (da, db) = (self_score(&sa, &scoring), self_score(&sb, &scoring));
+                let rho = normalisation(config).rho(al.score, da, sa.len(), db, sb.len());
+                Ok(PairReport {
+                    a,
+                    b,
+                    delta: al.score,
+                    rho,
+                    gaps: al.gaps,
+                    aligned: aligned_frames(&al, ra, rb),
+                    d: Some(cb.d.clone()),
+                })
+            })
+            .collect::<Result<_, _>>()?;
+        let mut rho = vec![vec![0.0; n]; n];
+        let mut delta = vec![vec![0.0; n]; n];
+        for (i, t) in training.iter().enumerate() {
+            rho[i][i] = if t.graphs.is_empty() { 0.0 } else { 1.0 };
+        }
+        for p in &pairs {
+            rho[p.a][p.b] = p.rho;
+            rho[p.b][p.a] = p.rho;
+            delta[p.a][p.b] = p.delta;
+            delta[p.b][p.a] = p.delta;
+        }
+        let sequences = training
+            .iter()
+            .map(|t| LabelledSequence { name: t.name.clone(), labels: Vec::new(), frames: t.frames.clone(), times: t.times.clone() })
+            .collect();
+        return Ok(SimilarityReport { mode: "pairwise".into(), names, rho, delta, sequences, d: None, d_bar: None, pairs });
+    }
+    let codebook = build_codebook(runs, config, None)?;
+    let scoring = Scoring::from_settings(&codebook.centres, &config.alignment)?;
+    let symbols: Vec<Vec<Symbol>> = codebook.references.iter().map(|r| reference_symbols(r, embeddings)).collect();
+    let m = similarity_matrix(&symbols, &names, &scoring, normalisation(config))?;
+    let pairs = m
+        .pairs
+        .iter()
+        .map(|p| PairReport {
+            a: p.a,
+            b: p.b,
+            delta: p.delta,
+            rho: p.rho,
+            gaps: p.alignment.gaps,
+            aligned: aligned_frames(&p.alignment, &codebook.references[p.a], &codebook.references[p.b]),
+            d: None,
+        })
+        .collect();
+    let sequences = codebook
+        .references
+        .iter()
+        .map(|r| LabelledSequence { name: r.name.clone(), labels: r.labels.clone(), frames: r.frames.clone(), times: r.times.clone() })
+        .collect();
+    Ok(SimilarityReport {
+        mode: "library".into(),
+        names,
+        rho: m.rho,
+        delta: m.delta,
+        sequences,
+        d: Some(codebook.d.clone()),
+        d_bar: Some(codebook.d_bar),
+        pairs,
+    })
 }

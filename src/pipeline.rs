@@ -6,11 +6,17 @@
 //! (segments, key frames, per-frame events) and [`PostStage`] (codebook labels and live matching, when a
 //! codebook is loaded). This module owns threads and channels; the stages themselves do no I/O.
 
+use std::collections::VecDeque;
+use std::sync::Arc;
+
 use crossbeam_channel::{Receiver, Sender, bounded};
 use serde::{Deserialize, Serialize};
 
+use crate::align::live::{LiveMatcher, LiveReference};
+use crate::align::{AlignError, Normalisation, Scoring, Symbol};
+use crate::codebook::{Codebook, ReferenceSequence};
 use crate::config::{Config, OnError};
-use crate::events::Event;
+use crate::events::{Event, MatchEntry};
 use crate::io::ReadError;
 use crate::labels::{LabelError, LabelFrame, Labeler};
 use crate::mesh::{Frame, FrameError, Topology};
@@ -206,14 +212,108 @@ impl SegmentStage {
     }
 }
 
-/// Stages after segmentation (codebook labels, live matching). Without a codebook it passes events through.
+/// Stages after segmentation: each key frame gets its codebook label (nearest centre of its projected
+/// embedding), then the live matcher scores the recent key frames against every reference and a `match`
+/// event follows the key frame. Without a codebook it passes events through unchanged.
 #[derive(Debug, Clone, Default, Serialize, Deserialize)]
-pub struct PostStage {}
+pub struct PostStage {
+    /// The codebook (not checkpointed: it is reloaded from its file).
+    #[serde(skip)]
+    codebook: Option<Arc<Codebook>>,
+    matcher: Option<LiveMatcher>,
+    embeddings: bool,
+    /// Frame index of every live key frame pushed to the matcher, by live position (the oldest are
+    /// dropped once outside the window).
+    live_frames: VecDeque<(usize, u64)>,
+    window: usize,
+}
 
 impl PostStage {
-    /// Passes `event` on, labelling key frames and adding match events when configured.
+    /// A post stage matching against the references of `codebook`, with `[alignment]` and `[matching]`.
+    pub fn with_codebook(codebook: Arc<Codebook>, config: &Config) -> Result<Self, AlignError> {
+        let embeddings = config.alignment.symbols == "embeddings";
+        let scoring = Scoring::from_settings(&codebook.centres, &config.alignment)?;
+        let references = codebook
+            .references
+            .iter()
+            .map(|r| LiveReference { name: r.name.clone(), symbols: reference_symbols(r, embeddings) })
+            .collect();
+        let normalisation = config.alignment.normalize.parse::<Normalisation>().unwrap_or(Normalisation::Geometric);
+        let matcher = LiveMatcher::new(references, scoring, config.matching.window, config.matching.top)?
+            .with_normalisation(normalisation);
+        Ok(Self {
+            codebook: Some(codebook),
+            matcher: Some(matcher),
+            embeddings,
+            live_frames: VecDeque::new(),
+            window: config.matching.window,
+        })
+    }
+
+    /// Re-attaches the codebook after a checkpoint was loaded.
+    pub fn attach_codebook(&mut self, codebook: Arc<Codebook>) {
+        self.codebook = Some(codebook);
+    }
+
+    /// Passes `event` on, labelling key frames and adding match events when a codebook is loaded.
     pub fn push(&mut self, event: Event) -> Vec<Event> {
-        vec![event]
+        let Event::KeyFrame(mut kf) = event else { return vec![event] };
+        let (Some(codebook), Some(matcher)) = (&self.codebook, &mut self.matcher) else {
+            return vec![Event::KeyFrame(kf)];
+        };
+        let label = codebook.label(&kf.graph);
+        let symbol = if self.embeddings {
+            Symbol::Embedding(label.embedding.clone())
+        } else {
+            Symbol::Label(label.label as u32)
+        };
+        kf.label = Some(label.label);
+        kf.label_distance = Some(label.distance);
+        kf.embedding = Some(label.embedding);
+        let (frame, time) = (kf.frame, kf.time);
+        let mut out = vec![Event::KeyFrame(kf)];
+        let position = matcher.pushed();
+        match matcher.push(symbol) {
+            Ok(update) => {
+                self.live_frames.push_back((position, frame));
+                if self.window > 0 {
+                    while self.live_frames.len() > self.window {
+                        self.live_frames.pop_front();
+                    }
+                }
+                let live_frame = |p: usize| {
+                    self.live_frames.iter().find(|(q, _)| *q == p).map(|(_, f)| *f).unwrap_or(frame)
+                };
+                let best = update
+                    .best
+                    .iter()
+                    .map(|r| {
+                        let reference = &codebook.references[r.reference];
+                        let ref_frame = |p: usize| reference.frames.get(p).copied().unwrap_or(0);
+                        MatchEntry {
+                            reference: r.name.clone(),
+                            delta: r.delta,
+                            rho: r.rho,
+                            live_frames: Some([live_frame(r.live_span.0), live_frame(r.live_span.1)]),
+                            reference_frames: Some([ref_frame(r.ref_span.0), ref_frame(r.ref_span.1)]),
+                        }
+                    })
+                    .collect();
+                let window = (update.key_frame + 1 - update.window_start) as u32;
+                out.push(Event::Match { frame, time, window, best });
+            }
+            Err(e) => out.push(Event::FrameError { origin: format!("key frame {frame}"), message: e.to_string() }),
+        }
+        out
+    }
+}
+
+/// A reference's key frames as alignment symbols.
+pub fn reference_symbols(r: &ReferenceSequence, embeddings: bool) -> Vec<Symbol> {
+    if embeddings {
+        r.embeddings.iter().cloned().map(Symbol::Embedding).collect()
+    } else {
+        r.labels.iter().map(|&l| Symbol::Label(l as u32)).collect()
     }
 }
 
