@@ -18,7 +18,13 @@ fn frames() -> (Topology, Vec<Frame>) {
         .frames
         .into_iter()
         .enumerate()
-        .map(|(i, positions)| Frame { index: i as u64, time: i as f64 / 30.0, positions, faces: None, origin: String::new() })
+        .map(|(i, positions)| Frame {
+            index: i as u64,
+            time: i as f64 / 30.0,
+            positions,
+            faces: None,
+            origin: String::new(),
+        })
         .collect();
     (topo, frames)
 }

@@ -20,6 +20,7 @@ use crate::config::{Config, SigmaPolicy};
 use crate::events::{Event, KeyFrame};
 use crate::io::ReadError;
 use crate::labels::{Labeler, StrainSum};
+use crate::math::Vec3;
 use crate::mesh::{Frame, Topology, TopologyError};
 use crate::pipeline::{FrontOutput, FrontStage, Input, Observed, Pipeline, PipelineError};
 use crate::render::SegmentBox;
@@ -143,41 +144,46 @@ fn topology_of(frame: &Frame, path: &Path) -> Result<Topology, BatchError> {
 }
 
 /// Mean (prepared) strain over every triangle of every readable frame: the paper's global σ, first pass.
-fn global_mean_strain(path: &Path, topology: &Topology, config: &Config) -> Result<f64, BatchError> {
-    let mut source = ReplaySource::open(path, &config.input, None)?;
+fn global_mean_strain(inputs: impl Iterator<Item = Input>, topology: &Topology, config: &Config) -> f64 {
     let mut front = FrontStage::new(topology, config);
     let mut prep = Labeler::with_global_mean(topology, &config.labels, 0.0);
     let mut sum = StrainSum::default();
-    while let Some(item) = source.next_item() {
-        if let FrontOutput::Strain(mut s) = front.push(Input::from(item)) {
+    for input in inputs {
+        if let FrontOutput::Strain(mut s) = front.push(input) {
             prep.prepare(&mut s.strain);
             sum.add_frame(&s.strain);
         }
     }
-    Ok(sum.mean())
+    sum.mean()
 }
 
-/// Segments a whole recording (a directory of frames or a PC2 file), returning its events and what `keep`
-/// asks for. `progress(done, total)` is called after each frame.
-pub fn segment_sequence(
-    path: &Path,
+/// The pipeline a batch job uses: live σ policies as they are, `global` from a first pass over `first_pass`.
+fn batch_pipeline(
+    topology: &Topology,
     config: &Config,
-    keep: Keep,
-    progress: &mut dyn FnMut(u64, u64),
-) -> Result<SequenceRun, BatchError> {
-    let mut source = ReplaySource::open(path, &config.input, None)?;
-    let total = source.len();
-    let (first, early) = first_frame(&mut source, path)?;
-    let topology = topology_of(&first, path)?;
-    let mut pipeline = if config.labels.sigma == SigmaPolicy::Global {
-        Pipeline::with_global_mean(&topology, config, global_mean_strain(path, &topology, config)?)
+    first_pass: impl FnOnce() -> Result<Box<dyn Iterator<Item = Input>>, BatchError>,
+) -> Result<Pipeline, BatchError> {
+    if config.labels.sigma == SigmaPolicy::Global {
+        let mean = global_mean_strain(first_pass()?, topology, config);
+        Ok(Pipeline::with_global_mean(topology, config, mean))
     } else {
-        Pipeline::new(&topology, config)?
-    };
+        Ok(Pipeline::new(topology, config)?)
+    }
+}
+
+/// Runs `inputs` through `pipeline`, keeping what `keep` asks for.
+fn run_pipeline(
+    name: String,
+    topology: Topology,
+    mut pipeline: Pipeline,
+    inputs: impl Iterator<Item = Input>,
+    keep: Keep,
+    progress: &mut dyn FnMut(u64),
+) -> SequenceRun {
     pipeline.segments_mut().segmenter_mut().record_finished(keep.st);
     let mut run = SequenceRun {
-        name: sequence_name(path),
-        topology: topology.clone(),
+        name,
+        topology,
         events: Vec::new(),
         frames: Vec::new(),
         strain: Vec::new(),
@@ -185,7 +191,7 @@ pub fn segment_sequence(
         st: Vec::new(),
         segments: Vec::new(),
     };
-    let feed = |pipeline: &mut Pipeline, input: Input, run: &mut SequenceRun| {
+    for (consumed, input) in inputs.enumerate() {
         let events = pipeline.push_observed(input, &mut |o| match o {
             Observed::Strain(s) => {
                 run.frames.push(s.index);
@@ -200,22 +206,15 @@ pub fn segment_sequence(
             }
         });
         run.events.extend(events);
-    };
-    let mut consumed = early.len() as u64 + 1;
-    for input in early.into_iter().chain(std::iter::once(Input::Frame(first))) {
-        feed(&mut pipeline, input, &mut run);
-    }
-    progress(consumed, total);
-    while !pipeline.stopped() {
-        let Some(item) = source.next_item() else { break };
-        feed(&mut pipeline, Input::from(item), &mut run);
-        consumed += 1;
-        progress(consumed, total);
+        progress(consumed as u64 + 1);
+        if pipeline.stopped() {
+            break;
+        }
     }
     run.events.extend(pipeline.finish());
     if keep.st {
         run.segments = pipeline.segments_mut().segmenter_mut().take_finished();
-        let n = topology.triangle_count();
+        let n = run.topology.triangle_count();
         run.st = vec![vec![false; n]; run.frames.len()];
         for s in &run.segments {
             let lo = run.frames.partition_point(|&f| f < s.first);
@@ -227,7 +226,57 @@ pub fn segment_sequence(
             }
         }
     }
-    Ok(run)
+    run
+}
+
+/// Segments a whole recording (a directory of frames or a PC2 file), returning its events and what `keep`
+/// asks for. `progress(done, total)` is called after each file.
+pub fn segment_sequence(
+    path: &Path,
+    config: &Config,
+    keep: Keep,
+    progress: &mut dyn FnMut(u64, u64),
+) -> Result<SequenceRun, BatchError> {
+    let mut source = ReplaySource::open(path, &config.input, None)?;
+    let total = source.len();
+    let (first, early) = first_frame(&mut source, path)?;
+    let topology = topology_of(&first, path)?;
+    let pipeline = batch_pipeline(&topology, config, || {
+        let mut again = ReplaySource::open(path, &config.input, None)?;
+        Ok(Box::new(std::iter::from_fn(move || again.next_item().map(Input::from))))
+    })?;
+    let inputs = early
+        .into_iter()
+        .chain(std::iter::once(Input::Frame(first)))
+        .chain(std::iter::from_fn(move || source.next_item().map(Input::from)));
+    Ok(run_pipeline(sequence_name(path), topology, pipeline, inputs, keep, &mut |done| progress(done, total)))
+}
+
+/// Segments frames held in memory (synthetic motions, tests); time stamps are index / `input.fps`.
+pub fn segment_frames(
+    name: &str,
+    faces: &[[u32; 3]],
+    frames: &[Vec<Vec3>],
+    config: &Config,
+    keep: Keep,
+) -> Result<SequenceRun, BatchError> {
+    let vertex_count = frames.first().map_or(0, Vec::len);
+    let topology = Topology::new(vertex_count, faces.to_vec())
+        .map_err(|error| BatchError::Topology { path: name.to_string(), error })?;
+    let fps = config.input.fps;
+    let inputs = move || {
+        frames.iter().enumerate().map(move |(i, p)| {
+            Input::Frame(Frame {
+                index: i as u64,
+                time: i as f64 / fps,
+                positions: p.clone(),
+                faces: None,
+                origin: format!("{name}#{i}"),
+            })
+        })
+    };
+    let pipeline = batch_pipeline(&topology, config, || Ok(Box::new(inputs().collect::<Vec<_>>().into_iter())))?;
+    Ok(run_pipeline(name.to_string(), topology, pipeline, inputs(), keep, &mut |_| {}))
 }
 
 /// A sequence's key frames as codebook training input.
@@ -341,7 +390,12 @@ fn aligned_frames(alignment: &Alignment, a: &ReferenceSequence, b: &ReferenceSeq
     alignment
         .pairs
         .iter()
-        .map(|&(i, j)| AlignedKeyFrames { a_frame: a.frames[i], a_time: a.times[i], b_frame: b.frames[j], b_time: b.times[j] })
+        .map(|&(i, j)| AlignedKeyFrames {
+            a_frame: a.frames[i],
+            a_time: a.times[i],
+            b_frame: b.frames[j],
+            b_time: b.times[j],
+        })
         .collect()
 }
 
@@ -391,9 +445,23 @@ pub fn similarity(runs: &[SequenceRun], config: &Config) -> Result<SimilarityRep
         }
         let sequences = training
             .iter()
-            .map(|t| LabelledSequence { name: t.name.clone(), labels: Vec::new(), frames: t.frames.clone(), times: t.times.clone() })
+            .map(|t| LabelledSequence {
+                name: t.name.clone(),
+                labels: Vec::new(),
+                frames: t.frames.clone(),
+                times: t.times.clone(),
+            })
             .collect();
-        return Ok(SimilarityReport { mode: "pairwise".into(), names, rho, delta, sequences, d: None, d_bar: None, pairs });
+        return Ok(SimilarityReport {
+            mode: "pairwise".into(),
+            names,
+            rho,
+            delta,
+            sequences,
+            d: None,
+            d_bar: None,
+            pairs,
+        });
     }
     let codebook = build_codebook(runs, config, None)?;
     let scoring = Scoring::from_settings(&codebook.centres, &config.alignment)?;
@@ -415,7 +483,12 @@ pub fn similarity(runs: &[SequenceRun], config: &Config) -> Result<SimilarityRep
     let sequences = codebook
         .references
         .iter()
-        .map(|r| LabelledSequence { name: r.name.clone(), labels: r.labels.clone(), frames: r.frames.clone(), times: r.times.clone() })
+        .map(|r| LabelledSequence {
+            name: r.name.clone(),
+            labels: r.labels.clone(),
+            frames: r.frames.clone(),
+            times: r.times.clone(),
+        })
         .collect();
     Ok(SimilarityReport {
         mode: "library".into(),

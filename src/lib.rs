@@ -11,6 +11,7 @@ pub mod align;
 pub mod batch;
 pub mod codebook;
 pub mod config;
+pub mod demo;
 pub mod events;
 pub mod graph;
 pub mod io;

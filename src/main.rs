@@ -9,10 +9,18 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
 use strainmatch::batch::{Keep, segment_sequence};
 use strainmatch::config::Config;
 use strainmatch::events::{Envelope, Event, SCHEMA_VERSION};
+use strainmatch::mesh::Topology;
+use strainmatch::pipeline::{Input, Pipeline, PostStage, run_threaded};
 use strainmatch::render;
+use strainmatch::sources::replay::ReplaySource;
+use strainmatch::sources::watch::WatchSource;
+use strainmatch::sources::{FrameSource, SourceItem, SystemClock};
 use strainmatch::synth::{MotionKind, MotionParams, generate};
 
 #[derive(Parser)]
@@ -50,11 +58,119 @@ impl ConfigArgs {
 
 #[derive(Subcommand)]
 enum Command {
+    /// No input needed: synthesise a library of motions, build a codebook, stream a live sequence that
+    /// changes motion, and show which reference matches as it goes.
+    Demo(DemoArgs),
     /// Segment a recorded sequence: key-frame graph events as JSON Lines, and optional dumps and pictures.
     Segment(SegmentArgs),
-    /// Write synthetic deforming meshes as a directory of OBJ frames.
+    /// Build or inspect a library (codebook) of reference motions.
+    #[command(subcommand)]
+    Library(LibraryCommand),
+    /// The similarity matrix of a set of recorded sequences, with temporal alignments.
+    Similarity(SimilarityArgs),
+    /// Follow a directory that another program fills with frames, and match live.
+    Watch(LiveArgs),
+    /// Replay a recording through the live pipeline (optionally at its own pace).
+    Replay(ReplayArgs),
+    /// Write synthetic or captured deforming meshes as a directory of frames.
     #[command(subcommand)]
     Synth(SynthCommand),
+}
+
+#[derive(Args)]
+struct DemoArgs {
+    /// Output folder for the events, the library, the heat map and the space-time picture.
+    #[arg(long, default_value = "strainmatch-demo")]
+    out: PathBuf,
+    /// No live view on the terminal.
+    #[arg(long, short)]
+    quiet: bool,
+    #[command(flatten)]
+    config: ConfigArgs,
+}
+
+#[derive(Subcommand)]
+enum LibraryCommand {
+    /// Segment reference sequences and train a codebook over their key-frame graphs.
+    Build(LibraryBuildArgs),
+    /// Print a library: K, prototypes, and each reference's label sequence.
+    Show(LibraryShowArgs),
+}
+
+#[derive(Args)]
+struct LibraryBuildArgs {
+    /// Reference recordings (directories of frames or .pc2 files); names come from the folder names.
+    #[arg(required = true)]
+    seqs: Vec<PathBuf>,
+    /// Where to write the library (JSON).
+    #[arg(short, long)]
+    out: PathBuf,
+    #[command(flatten)]
+    config: ConfigArgs,
+}
+
+#[derive(Args)]
+struct LibraryShowArgs {
+    /// A library written by `library build`.
+    library: PathBuf,
+}
+
+#[derive(Args)]
+struct SimilarityArgs {
+    /// Recordings to compare.
+    #[arg(required = true)]
+    seqs: Vec<PathBuf>,
+    /// `library` (one codebook over all) or `pairwise` (one per pair); overrides codebook.mode.
+    #[arg(long)]
+    mode: Option<String>,
+    /// Write the matrix as CSV (stdout gets a table otherwise).
+    #[arg(short, long, value_name = "matrix.csv")]
+    out: Option<PathBuf>,
+    /// Write the matrix as a heat map PNG (names and values in %).
+    #[arg(long, value_name = "matrix.png")]
+    heatmap: Option<PathBuf>,
+    /// Write the label sequences, D, and per pair δ, ρ and the aligned key frames as JSON.
+    #[arg(long, value_name = "explain.json")]
+    explain: Option<PathBuf>,
+    #[command(flatten)]
+    config: ConfigArgs,
+}
+
+#[derive(Args)]
+struct LiveArgs {
+    /// The directory to follow (files already there are processed first, in order).
+    dir: PathBuf,
+    /// A library to match against (from `library build`); without it, key frames are not labelled.
+    #[arg(long, short)]
+    library: Option<PathBuf>,
+    /// Write events here instead of stdout.
+    #[arg(long, value_name = "FILE")]
+    events: Option<PathBuf>,
+    /// Bounded channel capacity between stages.
+    #[arg(long, default_value_t = 16)]
+    capacity: usize,
+    #[command(flatten)]
+    config: ConfigArgs,
+}
+
+#[derive(Args)]
+struct ReplayArgs {
+    /// A recording: a directory of frames or a .pc2 file (with a mesh of the same name beside it).
+    seq: PathBuf,
+    /// Pace the replay at the recording's own rate.
+    #[arg(long)]
+    realtime: bool,
+    /// A library to match against.
+    #[arg(long, short)]
+    library: Option<PathBuf>,
+    /// Write events here instead of stdout.
+    #[arg(long, value_name = "FILE")]
+    events: Option<PathBuf>,
+    /// Bounded channel capacity between stages.
+    #[arg(long, default_value_t = 16)]
+    capacity: usize,
+    #[command(flatten)]
+    config: ConfigArgs,
 }
 
 #[derive(Args)]
@@ -86,8 +202,48 @@ struct SegmentArgs {
 
 #[derive(Subcommand)]
 enum SynthCommand {
-    /// A synthetic motion: bend-middle, bend-two, rigid or twist.
+    /// A synthetic motion: bend-middle, bend-two, bend-both, rigid or twist.
     Motion(SynthMotionArgs),
+    /// Skin a BVH motion capture onto a mesh (a character of tubes around the bones by default).
+    Skin(SynthSkinArgs),
+    /// Linear interpolation through key poses of the same connectivity.
+    Interpolate(SynthInterpolateArgs),
+}
+
+#[derive(Args)]
+struct SynthSkinArgs {
+    /// The motion capture.
+    #[arg(long)]
+    bvh: PathBuf,
+    /// A mesh in the skeleton's rest pose to bind (OBJ or PLY); default: tubes around the bones.
+    #[arg(long)]
+    mesh: Option<PathBuf>,
+    /// Output directory.
+    #[arg(short, long)]
+    out: PathBuf,
+    /// Keep every K-th BVH frame.
+    #[arg(long, default_value_t = 1)]
+    every: usize,
+    /// `obj` (one file per frame) or `pc2` (one point cache `DIR/NAME.pc2` with `DIR/NAME.obj`).
+    #[arg(long, default_value = "obj")]
+    format: String,
+    #[command(flatten)]
+    config: ConfigArgs,
+}
+
+#[derive(Args)]
+struct SynthInterpolateArgs {
+    /// Key poses in order (OBJ or PLY, same connectivity).
+    #[arg(required = true)]
+    poses: Vec<PathBuf>,
+    /// Output directory.
+    #[arg(short, long)]
+    out: PathBuf,
+    /// Frames from one key pose to the next.
+    #[arg(long, default_value_t = 10)]
+    frames_per_pose: usize,
+    #[command(flatten)]
+    config: ConfigArgs,
 }
 
 #[derive(Args)]
@@ -234,6 +390,7 @@ fn cmd_synth(cmd: SynthCommand) -> Result<()> {
                 noise: a.noise,
                 seed: a.seed,
                 amplitude: a.amplitude,
+                shape: None,
             };
             if params.frames == 0 {
                 bail!("--frames must be at least 1");
@@ -247,6 +404,57 @@ fn cmd_synth(cmd: SynthCommand) -> Result<()> {
                 seq.faces.len(),
                 a.out.display()
             );
+            Ok(())
+        }
+        SynthCommand::Skin(a) => {
+            a.config.load()?;
+            let bvh = strainmatch::motion::bvh::read_bvh(&a.bvh)?;
+            let mesh = match &a.mesh {
+                Some(p) => {
+                    let m = strainmatch::io::read_mesh_file(p)?;
+                    Some((m.positions, m.faces))
+                }
+                None => None,
+            };
+            let seq = strainmatch::motion::skin::skin_sequence(&bvh, mesh, a.every)?;
+            match a.format.as_str() {
+                "obj" => write_obj_frames(&a.out, &seq.faces, &seq.frames)?,
+                "pc2" => {
+                    fs::create_dir_all(&a.out)?;
+                    let name = strainmatch::batch::sequence_name(&a.bvh);
+                    let mut w = BufWriter::new(fs::File::create(a.out.join(format!("{name}.obj")))?);
+                    strainmatch::io::write_obj(&mut w, &seq.frames[0], &seq.faces)?;
+                    w.flush()?;
+                    let mut w = BufWriter::new(fs::File::create(a.out.join(format!("{name}.pc2")))?);
+                    let rate = if seq.frame_time > 0.0 { (1.0 / seq.frame_time) as f32 } else { 30.0 };
+                    strainmatch::io::pc2::write_pc2(&mut w, 0.0, rate, &seq.frames)?;
+                    w.flush()?;
+                }
+                other => bail!("--format {other:?}: expected obj or pc2"),
+            }
+            eprintln!("wrote {} frames ({} triangles) to {}", seq.frames.len(), seq.faces.len(), a.out.display());
+            Ok(())
+        }
+        SynthCommand::Interpolate(a) => {
+            a.config.load()?;
+            let mut poses = Vec::new();
+            let mut faces: Option<Vec<[u32; 3]>> = None;
+            for p in &a.poses {
+                let m = strainmatch::io::read_mesh_file(p)?;
+                match &faces {
+                    None => faces = Some(m.faces),
+                    Some(f) if *f != m.faces => bail!(
+                        "{}: faces differ from {}; key poses must share connectivity",
+                        p.display(),
+                        a.poses[0].display()
+                    ),
+                    Some(_) => {}
+                }
+                poses.push(m.positions);
+            }
+            let frames = strainmatch::motion::interpolate::interpolate_poses(&poses, a.frames_per_pose)?;
+            write_obj_frames(&a.out, faces.as_deref().unwrap_or_default(), &frames)?;
+            eprintln!("wrote {} frames to {}", frames.len(), a.out.display());
             Ok(())
         }
     }
@@ -264,6 +472,310 @@ fn write_obj_frames(dir: &Path, faces: &[[u32; 3]], frames: &[Vec<strainmatch::m
     Ok(())
 }
 
+/// Shows, on the terminal, which reference matches now and when that changes.
+#[derive(Default)]
+struct LiveView {
+    current: Option<String>,
+    enabled: bool,
+}
+
+impl LiveView {
+    fn new(enabled: bool) -> Self {
+        Self { current: None, enabled }
+    }
+
+    fn show(&mut self, event: &Event) {
+        if !self.enabled {
+            return;
+        }
+        match event {
+            Event::Match { frame, time, best, .. } => {
+                let Some(top) = best.first() else { return };
+                let others: Vec<String> =
+                    best.iter().skip(1).map(|b| format!("{} {:.0}%", b.reference, 100.0 * b.rho)).collect();
+                // A change of class (the name up to its first '/') is what a person watches for.
+                let class = |n: &str| n.split('/').next().unwrap_or(n).to_string();
+                let changed = self.current.as_deref().map(class) != Some(class(&top.reference));
+                let marker = if changed { "▶" } else { " " };
+                eprintln!(
+                    "{marker} t={time:7.2}s frame {frame:>6}  {:<28} ρ {:>5.1}%  δ {:>7.3}   {}",
+                    top.reference,
+                    100.0 * top.rho,
+                    top.delta,
+                    others.join(", ")
+                );
+                if changed {
+                    if let Some(old) = &self.current {
+                        eprintln!("  (switched from {old})");
+                    }
+                    self.current = Some(top.reference.clone());
+                }
+            }
+            Event::FrameError { origin, message } => eprintln!("! {origin}: {message}"),
+            Event::Gap { after_number, missing } => {
+                eprintln!("! gap after frame file {after_number}: {} missing", missing.len())
+            }
+            Event::Summary { frames, key_frames, errors, .. } => {
+                eprintln!("done: {frames} frames, {key_frames} key frames, {errors} errors")
+            }
+            _ => {}
+        }
+    }
+}
+
+fn stderr_is_terminal() -> bool {
+    use std::io::IsTerminal;
+    std::io::stderr().is_terminal()
+}
+
+fn cmd_demo(args: DemoArgs) -> Result<()> {
+    let mut sets: Vec<String> = strainmatch::demo::DEMO_OVERRIDES.iter().map(|s| s.to_string()).collect();
+    sets.extend(args.config.set.iter().cloned());
+    let config = Config::load(args.config.config.as_deref(), &sets)?;
+    let out = &args.out;
+    fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let mut view = LiveView::new(!args.quiet);
+    if !args.quiet {
+        eprintln!(
+            "strainmatch demo: a library of 3 motions × 4 variants (bend in the middle, bend at two places, twist"
+        );
+        eprintln!(
+            "at the end), then a live stream: bend-middle for 2 cycles, then twist. Best reference per key frame:"
+        );
+    }
+    let result = strainmatch::demo::run_demo(&config, &mut |e| view.show(e))?;
+    let mut writer = EventWriter::open(Some(&out.join("events.jsonl")))?;
+    for e in &result.live_events {
+        writer.write(e.clone())?;
+    }
+    writer.flush()?;
+    result.codebook.save(&out.join("library.json"))?;
+    let r = &result.similarity;
+    render::heat_map(&r.names, &r.rho, None).write_png(&out.join("similarity.png"))?;
+    fs::write(out.join("similarity.csv"), matrix_csv(&r.names, &r.rho))?;
+    let live = &result.live_run;
+    render::space_time_image(&live.labels, &live.st, &live.segment_boxes(), 1200)
+        .write_png(&out.join("space_time.png"))?;
+    let latency = result.switch_latency();
+    eprintln!(
+        "\nthe motion changed at frame {}; the live view switched to {} {}.",
+        result.change_frame,
+        result.live_classes.1,
+        match latency {
+            Some(k) => format!("after {k} key frame(s)"),
+            None => "not at all".into(),
+        }
+    );
+    eprintln!(
+        "wrote events.jsonl, library.json, similarity.png, similarity.csv and space_time.png to {}",
+        out.display()
+    );
+    Ok(())
+}
+
+fn matrix_csv(names: &[String], m: &[Vec<f64>]) -> String {
+    let quote = |s: &str| format!("\"{}\"", s.replace('"', "\"\""));
+    let mut out = String::from("name");
+    for n in names {
+        out.push(',');
+        out.push_str(&quote(n));
+    }
+    out.push('\n');
+    for (i, row) in m.iter().enumerate() {
+        out.push_str(&quote(&names[i]));
+        for v in row {
+            out.push_str(&format!(",{v:.6}"));
+        }
+        out.push('\n');
+    }
+    out
+}
+
+fn segment_with_progress(seqs: &[PathBuf], config: &Config) -> Result<Vec<strainmatch::batch::SequenceRun>> {
+    let bar = progress_bar(seqs.len() as u64, "segment");
+    let runs = strainmatch::batch::segment_all(seqs, config, &|done, _| bar.set_position(done as u64))?;
+    bar.finish_and_clear();
+    Ok(runs)
+}
+
+fn cmd_library_build(args: LibraryBuildArgs) -> Result<()> {
+    let config = args.config.load()?;
+    let runs = segment_with_progress(&args.seqs, &config)?;
+    let bar = progress_bar(0, "embed");
+    let progress = |done: usize, total: usize| {
+        bar.set_length(total as u64);
+        bar.set_position(done as u64);
+    };
+    let codebook = strainmatch::batch::build_codebook(&runs, &config, Some(&progress))?;
+    bar.finish_and_clear();
+    codebook.save(&args.out).with_context(|| format!("writing {}", args.out.display()))?;
+    let t = &codebook.training;
+    eprintln!(
+        "library {}: {} references, {} key-frame graphs ({} distinct), K = {}, {} principal components",
+        args.out.display(),
+        codebook.references.len(),
+        t.graphs,
+        t.distinct_graphs,
+        codebook.k(),
+        codebook.pca.dims()
+    );
+    Ok(())
+}
+
+fn cmd_library_show(args: LibraryShowArgs) -> Result<()> {
+    let cb = strainmatch::codebook::Codebook::load(&args.library)?;
+    let mut out = std::io::stdout().lock();
+    writeln!(out, "library {}", args.library.display())?;
+    writeln!(
+        out,
+        "K = {} clusters, D̄ = {:.4}, {} prototypes, {} principal components",
+        cb.k(),
+        cb.d_bar,
+        cb.prototypes.len(),
+        cb.pca.dims()
+    )?;
+    writeln!(
+        out,
+        "GED: method {}, relabel cost {}, normalize {}, refine {}",
+        cb.ged.method, cb.ged.relabel_cost, cb.ged.normalize, cb.ged.refine
+    )?;
+    writeln!(out, "training: {} graphs, {} distinct", cb.training.graphs, cb.training.distinct_graphs)?;
+    for r in &cb.references {
+        let labels: Vec<String> = r.labels.iter().map(|l| l.to_string()).collect();
+        writeln!(out, "{:<32} {:>4} key frames: {}", r.name, r.labels.len(), labels.join(" "))?;
+    }
+    Ok(())
+}
+
+fn cmd_similarity(args: SimilarityArgs) -> Result<()> {
+    let mut sets = args.config.set.clone();
+    if let Some(m) = &args.mode {
+        sets.push(format!("codebook.mode={m}"));
+    }
+    let config = Config::load(args.config.config.as_deref(), &sets)?;
+    let runs = segment_with_progress(&args.seqs, &config)?;
+    let report = strainmatch::batch::similarity(&runs, &config)?;
+    match &args.out {
+        Some(p) => {
+            fs::write(p, matrix_csv(&report.names, &report.rho)).with_context(|| format!("writing {}", p.display()))?
+        }
+        None => {
+            let mut out = std::io::stdout().lock();
+            let w = report.names.iter().map(|n| n.len()).max().unwrap_or(4).max(4);
+            write!(out, "{:w$}", "")?;
+            for j in 0..report.names.len() {
+                write!(out, " {j:>4}")?;
+            }
+            writeln!(out)?;
+            for (i, row) in report.rho.iter().enumerate() {
+                write!(out, "{:w$}", report.names[i])?;
+                for v in row {
+                    write!(out, " {:>4.0}", 100.0 * v)?;
+                }
+                writeln!(out, "   {i}")?;
+            }
+        }
+    }
+    if let Some(p) = &args.heatmap {
+        render::heat_map(&report.names, &report.rho, None)
+            .write_png(p)
+            .with_context(|| format!("writing {}", p.display()))?;
+    }
+    if let Some(p) = &args.explain {
+        fs::write(p, serde_json::to_string_pretty(&report)?).with_context(|| format!("writing {}", p.display()))?;
+    }
+    Ok(())
+}
+
+/// Shutdown flag set by SIGINT and SIGTERM: sources stop, the pipeline drains, the run ends cleanly.
+fn shutdown_flag() -> Result<Arc<AtomicBool>> {
+    let flag = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(sig, flag.clone())?;
+    }
+    Ok(flag)
+}
+
+/// Runs a live pipeline over `source` until it ends, writing events and showing the live view.
+fn run_live(
+    mut source: Box<dyn FrameSource>,
+    origin: &Path,
+    config: &Config,
+    library: Option<&Path>,
+    events: Option<&Path>,
+    capacity: usize,
+    shutdown: Arc<AtomicBool>,
+    stop_reading_on_shutdown: bool,
+) -> Result<()> {
+    let mut early = Vec::new();
+    let first = loop {
+        match source.next_item() {
+            Some(SourceItem::Frame(f)) => break f,
+            Some(item) => early.push(Input::from(item)),
+            None => bail!("{}: the stream ended before its first readable frame", origin.display()),
+        }
+    };
+    let faces = first.faces.clone().context("the first frame carries no faces")?;
+    let topology =
+        Topology::from_shared(first.positions.len(), faces).map_err(|e| anyhow::anyhow!("{}: {e}", first.origin))?;
+    let mut pipeline = Pipeline::new(&topology, config)?;
+    if let Some(path) = library {
+        let codebook = Arc::new(strainmatch::codebook::Codebook::load(path)?);
+        pipeline.set_post(PostStage::with_codebook(codebook, config)?);
+    }
+    let mut writer = EventWriter::open(events)?;
+    let mut view = LiveView::new(events.is_some() && stderr_is_terminal());
+    let rest = std::iter::from_fn(move || {
+        // A watch source drains what is complete and ends by itself on shutdown; a replay stops reading.
+        if stop_reading_on_shutdown && shutdown.load(Ordering::Relaxed) {
+            return None;
+        }
+        source.next_item()
+    });
+    let inputs = early.into_iter().chain(std::iter::once(Input::Frame(first))).chain(rest.map(Input::from));
+    run_threaded(pipeline, inputs, capacity, |e| {
+        view.show(&e);
+        writer.write(e)?;
+        writer.flush()
+    })?;
+    Ok(())
+}
+
+fn cmd_watch(args: LiveArgs) -> Result<()> {
+    let config = args.config.load()?;
+    let shutdown = shutdown_flag()?;
+    let source = WatchSource::start(&args.dir, &config.input, &config.watch, shutdown.clone(), None)?;
+    run_live(
+        Box::new(source),
+        &args.dir,
+        &config,
+        args.library.as_deref(),
+        args.events.as_deref(),
+        args.capacity,
+        shutdown,
+        false,
+    )
+}
+
+fn cmd_replay(args: ReplayArgs) -> Result<()> {
+    let config = args.config.load()?;
+    let shutdown = shutdown_flag()?;
+    let mut source = ReplaySource::open(&args.seq, &config.input, None)?;
+    if args.realtime {
+        source = source.with_pacing(Box::new(SystemClock::new()));
+    }
+    run_live(
+        Box::new(source),
+        &args.seq,
+        &config,
+        args.library.as_deref(),
+        args.events.as_deref(),
+        args.capacity,
+        shutdown,
+        true,
+    )
+}
+
 fn is_broken_pipe(e: &anyhow::Error) -> bool {
     e.chain().any(|c| c.downcast_ref::<std::io::Error>().is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe))
 }
@@ -278,7 +790,13 @@ fn main() {
         .init();
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::Demo(a) => cmd_demo(a),
         Command::Segment(a) => cmd_segment(a),
+        Command::Library(LibraryCommand::Build(a)) => cmd_library_build(a),
+        Command::Library(LibraryCommand::Show(a)) => cmd_library_show(a),
+        Command::Similarity(a) => cmd_similarity(a),
+        Command::Watch(a) => cmd_watch(a),
+        Command::Replay(a) => cmd_replay(a),
         Command::Synth(c) => cmd_synth(c),
     };
     if let Err(e) = result {

@@ -281,9 +281,8 @@ impl PostStage {
                         self.live_frames.pop_front();
                     }
                 }
-                let live_frame = |p: usize| {
-                    self.live_frames.iter().find(|(q, _)| *q == p).map(|(_, f)| *f).unwrap_or(frame)
-                };
+                let live_frame =
+                    |p: usize| self.live_frames.iter().find(|(q, _)| *q == p).map(|(_, f)| *f).unwrap_or(frame);
                 let best = update
                     .best
                     .iter()

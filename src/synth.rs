@@ -20,8 +20,10 @@ pub enum MotionKind {
     BendTwo,
     /// A cylinder that only rotates and translates.
     Rigid,
-    /// A square bar twisting about its axis.
+    /// A square bar whose upper half twists about its axis (the top turns like a wrist).
     Twist,
+    /// A cylinder bending at two places at once (like a hip and a knee).
+    BendBoth,
 }
 
 impl MotionKind {
@@ -36,6 +38,7 @@ impl MotionKind {
             MotionKind::BendTwo => "bend-two",
             MotionKind::Rigid => "rigid",
             MotionKind::Twist => "twist",
+            MotionKind::BendBoth => "bend-both",
         }
     }
 }
@@ -59,11 +62,35 @@ pub struct MotionParams {
     pub seed: u64,
     /// Largest bend (or twist) angle in radians.
     pub amplitude: f64,
+    /// Rest shape; `None` = the motion's own (a cylinder for the bends and the rigid motion, a square bar for
+    /// the twist). Both shapes have the same connectivity when `around` is a multiple of 4, so motions can be
+    /// concatenated into one stream ([`concatenate`]).
+    pub shape: Option<Shape>,
+}
+
+/// Rest shape of a synthetic motion.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Shape {
+    /// An open cylinder.
+    Cylinder,
+    /// A square bar.
+    Bar,
 }
 
 impl Default for MotionParams {
     fn default() -> Self {
-        Self { around: 16, rings: 33, frames: 40, speed: 1.0, phase: 0.0, noise: 0.0, seed: 1, amplitude: 1.2 }
+        Self {
+            around: 16,
+            rings: 33,
+            frames: 40,
+            speed: 1.0,
+            phase: 0.0,
+            noise: 0.0,
+            seed: 1,
+            amplitude: 1.2,
+            shape: None,
+        }
     }
 }
 
@@ -167,9 +194,12 @@ pub fn bulge(p: Vec3, z0: f64, z1: f64, amount: f64) -> Vec3 {
 /// Share of the bend angle by which the bent zone bulges.
 const BULGE_PER_RADIAN: f64 = 0.25;
 
-/// Twist about the z axis by `alpha · z / HEIGHT`.
+/// Twist about the z axis: nothing below half the height, then a turn growing as the square of the height
+/// above it, to `alpha` at the top. The twist rate is zero at half height and largest at the top end, so the
+/// twisting region is the upper part, top end included.
 fn twist(p: Vec3, alpha: f64) -> Vec3 {
-    let a = alpha * p[2] / HEIGHT;
+    let u = ((p[2] / HEIGHT - 0.5) / 0.5).clamp(0.0, 1.0);
+    let a = alpha * u * u;
     let (c, s) = (a.cos(), a.sin());
     [c * p[0] - s * p[1], s * p[0] + c * p[1], p[2]]
 }
@@ -199,9 +229,10 @@ fn bump(u: f64) -> f64 {
 
 /// Generates the frames of a motion.
 pub fn generate(kind: MotionKind, params: &MotionParams) -> SynthSequence {
-    let (rest, faces) = match kind {
-        MotionKind::Twist => bar(params.around, params.rings),
-        _ => cylinder(params.around, params.rings),
+    let shape = params.shape.unwrap_or(if kind == MotionKind::Twist { Shape::Bar } else { Shape::Cylinder });
+    let (rest, faces) = match shape {
+        Shape::Bar => bar(params.around, params.rings),
+        Shape::Cylinder => cylinder(params.around, params.rings),
     };
     let h = HEIGHT;
     let mut frames = Vec::with_capacity(params.frames);
@@ -235,8 +266,19 @@ pub fn generate(kind: MotionKind, params: &MotionParams) -> SynthSequence {
                 rest.iter().map(|&p| rigid(p, axis, angle, t)).collect()
             }
             MotionKind::Twist => {
-                let alpha = amp * bump(u);
+                let alpha = 2.0 * amp * bump(u);
                 rest.iter().map(|&p| twist(p, alpha)).collect()
+            }
+            MotionKind::BendBoth => {
+                let theta = amp * bump(u);
+                rest.iter()
+                    .map(|&p| {
+                        let q = bulge(p, 0.2 * h, 0.35 * h, BULGE_PER_RADIAN * theta);
+                        let q = bulge(q, 0.65 * h, 0.8 * h, BULGE_PER_RADIAN * theta);
+                        let q = bend(q, 0.65 * h, 0.8 * h, -theta);
+                        bend_lower(q, 0.2 * h, 0.35 * h, theta)
+                    })
+                    .collect()
             }
         };
         frames.push(pos);
@@ -245,6 +287,25 @@ pub fn generate(kind: MotionKind, params: &MotionParams) -> SynthSequence {
         add_noise(&mut frames, params.noise, params.seed);
     }
     SynthSequence { faces, frames }
+}
+
+/// Motions played one after the other on the same mesh (each starts and ends at rest when its speed is a
+/// whole number of cycles and its phase 0, so the stream is continuous). Fails when the parts' meshes differ.
+pub fn concatenate(parts: &[(MotionKind, MotionParams)]) -> Option<SynthSequence> {
+    let mut out: Option<SynthSequence> = None;
+    for (kind, params) in parts {
+        let seq = generate(*kind, params);
+        match &mut out {
+            None => out = Some(seq),
+            Some(acc) => {
+                if acc.faces != seq.faces {
+                    return None;
+                }
+                acc.frames.extend(seq.frames.into_iter().skip(1));
+            }
+        }
+    }
+    out
 }
 
 /// Bends the part *below* `z1` (the lower part moves, the upper part stays): the mirror of [`bend`].
