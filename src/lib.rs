@@ -9,6 +9,7 @@
 
 pub mod align;
 pub mod batch;
+pub mod checkpoint;
 pub mod codebook;
 pub mod config;
 pub mod demo;

@@ -13,10 +13,14 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use strainmatch::batch::{Keep, segment_sequence};
+use strainmatch::checkpoint::Checkpoint;
+use strainmatch::codebook::Codebook;
 use strainmatch::config::Config;
 use strainmatch::events::{Envelope, Event, SCHEMA_VERSION};
 use strainmatch::mesh::Topology;
-use strainmatch::pipeline::{Input, Pipeline, PostStage, run_threaded};
+use strainmatch::pipeline::{
+    Ending, Input, Pipeline, PipelineState, PostStage, RunOptions, RunOutput, run_threaded_with,
+};
 use strainmatch::render;
 use strainmatch::sources::replay::ReplaySource;
 use strainmatch::sources::watch::WatchSource;
@@ -136,19 +140,31 @@ struct SimilarityArgs {
     config: ConfigArgs,
 }
 
+/// Options of the live commands.
 #[derive(Args)]
-struct LiveArgs {
-    /// The directory to follow (files already there are processed first, in order).
-    dir: PathBuf,
+struct LiveCommon {
     /// A library to match against (from `library build`); without it, key frames are not labelled.
     #[arg(long, short)]
     library: Option<PathBuf>,
-    /// Write events here instead of stdout.
+    /// Write events here instead of stdout (with --state, needed for an exact continuation of the log).
     #[arg(long, value_name = "FILE")]
     events: Option<PathBuf>,
+    /// Save the whole pipeline state here every checkpoint.every frames and at shutdown; if the file
+    /// exists, resume after the last input it holds and continue the event log exactly.
+    #[arg(long, value_name = "FILE")]
+    state: Option<PathBuf>,
     /// Bounded channel capacity between stages.
     #[arg(long, default_value_t = 16)]
     capacity: usize,
+}
+
+#[derive(Args)]
+struct LiveArgs {
+    /// The directory to follow (files already there are processed first, in order). SIGINT or SIGTERM
+    /// drains the pipeline and exits 0.
+    dir: PathBuf,
+    #[command(flatten)]
+    live: LiveCommon,
     #[command(flatten)]
     config: ConfigArgs,
 }
@@ -160,15 +176,8 @@ struct ReplayArgs {
     /// Pace the replay at the recording's own rate.
     #[arg(long)]
     realtime: bool,
-    /// A library to match against.
-    #[arg(long, short)]
-    library: Option<PathBuf>,
-    /// Write events here instead of stdout.
-    #[arg(long, value_name = "FILE")]
-    events: Option<PathBuf>,
-    /// Bounded channel capacity between stages.
-    #[arg(long, default_value_t = 16)]
-    capacity: usize,
+    #[command(flatten)]
+    live: LiveCommon,
     #[command(flatten)]
     config: ConfigArgs,
 }
@@ -290,10 +299,11 @@ fn parse_motion(s: &str) -> Result<MotionKind, String> {
     })
 }
 
-/// Writes events as JSON Lines with sequence numbers.
+/// Writes events as JSON Lines with sequence numbers, counting the bytes written (for checkpoints).
 struct EventWriter {
     out: Box<dyn Write>,
     seq: u64,
+    bytes: u64,
 }
 
 impl EventWriter {
@@ -304,13 +314,36 @@ impl EventWriter {
             }
             None => Box::new(BufWriter::new(std::io::stdout().lock())),
         };
-        Ok(Self { out, seq: 0 })
+        Ok(Self { out, seq: 0, bytes: 0 })
+    }
+
+    /// Continues a log: cuts the file back to `bytes` (dropping events written after the checkpoint) and
+    /// appends from there, numbering from `seq`.
+    fn resume(path: Option<&Path>, bytes: u64, seq: u64) -> Result<Self> {
+        let out: Box<dyn Write> = match path {
+            Some(p) => {
+                let f = fs::OpenOptions::new()
+                    .create(true)
+                    .truncate(false)
+                    .write(true)
+                    .open(p)
+                    .with_context(|| format!("opening {}", p.display()))?;
+                f.set_len(bytes).with_context(|| format!("cutting {} back to its checkpoint", p.display()))?;
+                let mut f = f;
+                std::io::Seek::seek(&mut f, std::io::SeekFrom::End(0))?;
+                Box::new(BufWriter::new(f))
+            }
+            None => Box::new(BufWriter::new(std::io::stdout().lock())),
+        };
+        Ok(Self { out, seq, bytes })
     }
 
     fn write(&mut self, event: Event) -> std::io::Result<()> {
         let env = Envelope { v: SCHEMA_VERSION, seq: self.seq, event };
         self.seq += 1;
-        writeln!(self.out, "{}", env.to_json_line())
+        let line = env.to_json_line();
+        self.bytes += line.len() as u64 + 1;
+        writeln!(self.out, "{line}")
     }
 
     fn flush(&mut self) -> std::io::Result<()> {
@@ -696,84 +729,163 @@ fn shutdown_flag() -> Result<Arc<AtomicBool>> {
     Ok(flag)
 }
 
-/// Runs a live pipeline over `source` until it ends, writing events and showing the live view.
+/// Where a live command starts: afresh, or from a checkpoint.
+struct LiveStart {
+    pipeline: Option<Pipeline>,
+    writer: EventWriter,
+    resume_after: Option<u64>,
+    consumed: u64,
+}
+
+/// Loads the library (if any) and the checkpoint (if `--state` names an existing one); `None` when the
+/// checkpoint says the stream already ended.
+fn live_start(args: &LiveCommon) -> Result<(Option<Arc<Codebook>>, Option<u64>, Option<LiveStart>)> {
+    let (codebook, fingerprint) = match &args.library {
+        Some(p) => {
+            let bytes = fs::read(p).with_context(|| format!("reading {}", p.display()))?;
+            let text = String::from_utf8_lossy(&bytes);
+            let cb = Codebook::from_json_str_named(&text, &p.display().to_string())?;
+            (Some(Arc::new(cb)), Some(strainmatch::checkpoint::fingerprint(&bytes)))
+        }
+        None => (None, None),
+    };
+    let start = match args.state.as_deref().filter(|p| p.exists()) {
+        Some(state_path) => {
+            let cp = Checkpoint::load(state_path, fingerprint)?;
+            if cp.finished {
+                eprintln!(
+                    "{}: this stream already ended; nothing to resume (delete the state file to run it again)",
+                    state_path.display()
+                );
+                return Ok((codebook, fingerprint, None));
+            }
+            let state = cp.state.context("the checkpoint holds no state")?;
+            let mut pipeline = state.pipeline;
+            if let Some(cb) = &codebook {
+                pipeline.post_mut().attach_codebook(cb.clone());
+            }
+            tracing::info!(position = ?state.last_position, seq = cp.next_seq, "resuming from {}", state_path.display());
+            Some(LiveStart {
+                pipeline: Some(pipeline),
+                writer: EventWriter::resume(args.events.as_deref(), cp.events_bytes, cp.next_seq)?,
+                resume_after: state.last_position,
+                consumed: state.consumed,
+            })
+        }
+        None => Some(LiveStart {
+            pipeline: None,
+            writer: EventWriter::open(args.events.as_deref())?,
+            resume_after: None,
+            consumed: 0,
+        }),
+    };
+    Ok((codebook, fingerprint, start))
+}
+
+/// Runs a live pipeline over `source` until it ends, writing events, checkpoints and the live view.
 fn run_live(
     mut source: Box<dyn FrameSource>,
-    origin: &Path,
+    args: &LiveCommon,
     config: &Config,
-    library: Option<&Path>,
-    events: Option<&Path>,
-    capacity: usize,
+    codebook: Option<Arc<Codebook>>,
+    fingerprint: Option<u64>,
+    start: LiveStart,
     shutdown: Arc<AtomicBool>,
     stop_reading_on_shutdown: bool,
 ) -> Result<()> {
+    let LiveStart { pipeline, mut writer, consumed, .. } = start;
     let mut early = Vec::new();
-    let first = loop {
-        match source.next_item() {
-            Some(SourceItem::Frame(f)) => break f,
-            Some(item) => early.push(Input::from(item)),
-            None => bail!("{}: the stream ended before its first readable frame", origin.display()),
+    let (pipeline, first) = match pipeline {
+        Some(p) => (p, None),
+        None => {
+            let first = loop {
+                match source.next_item() {
+                    Some(SourceItem::Frame(f)) => break f,
+                    Some(item) => early.push(Input::from(item)),
+                    None => bail!("the stream ended before its first readable frame"),
+                }
+            };
+            let faces = first.faces.clone().context("the first frame carries no faces")?;
+            let topology = Topology::from_shared(first.positions.len(), faces)
+                .map_err(|e| anyhow::anyhow!("{}: {e}", first.origin))?;
+            let mut pipeline = Pipeline::new(&topology, config)?;
+            if let Some(cb) = &codebook {
+                pipeline.set_post(PostStage::with_codebook(cb.clone(), config)?);
+            }
+            (pipeline, Some(first))
         }
     };
-    let faces = first.faces.clone().context("the first frame carries no faces")?;
-    let topology =
-        Topology::from_shared(first.positions.len(), faces).map_err(|e| anyhow::anyhow!("{}: {e}", first.origin))?;
-    let mut pipeline = Pipeline::new(&topology, config)?;
-    if let Some(path) = library {
-        let codebook = Arc::new(strainmatch::codebook::Codebook::load(path)?);
-        pipeline.set_post(PostStage::with_codebook(codebook, config)?);
-    }
-    let mut writer = EventWriter::open(events)?;
-    let mut view = LiveView::new(events.is_some() && stderr_is_terminal());
+    let mut view = LiveView::new(args.events.is_some() && stderr_is_terminal());
+    let flag = shutdown.clone();
     let rest = std::iter::from_fn(move || {
         // A watch source drains what is complete and ends by itself on shutdown; a replay stops reading.
-        if stop_reading_on_shutdown && shutdown.load(Ordering::Relaxed) {
+        if stop_reading_on_shutdown && flag.load(Ordering::Relaxed) {
             return None;
         }
         source.next_item()
     });
-    let inputs = early.into_iter().chain(std::iter::once(Input::Frame(first))).chain(rest.map(Input::from));
-    run_threaded(pipeline, inputs, capacity, |e| {
-        view.show(&e);
-        writer.write(e)?;
-        writer.flush()
+    let inputs = early.into_iter().chain(first.map(Input::Frame)).chain(rest.map(Input::from));
+    let state_path = args.state.clone();
+    let options = RunOptions {
+        capacity: args.capacity,
+        checkpoint_every: state_path.as_ref().map(|_| config.checkpoint.every),
+        consumed,
+    };
+    let with_state = state_path.is_some();
+    let ending = move || if with_state && shutdown.load(Ordering::Relaxed) { Ending::Pause } else { Ending::Finish };
+    let save = |state: Option<PipelineState>, writer: &mut EventWriter| -> Result<()> {
+        let Some(path) = &state_path else { return Ok(()) };
+        writer.flush()?;
+        let finished = state.is_none();
+        let cp = Checkpoint {
+            format: strainmatch::checkpoint::FORMAT.into(),
+            version: strainmatch::pipeline::STATE_VERSION,
+            next_seq: writer.seq,
+            events_bytes: writer.bytes,
+            library: fingerprint,
+            finished,
+            state,
+        };
+        cp.save(path)?;
+        Ok(())
+    };
+    run_threaded_with(pipeline, inputs, options, &ending, |out| -> Result<()> {
+        match out {
+            RunOutput::Event(e) => {
+                view.show(&e);
+                writer.write(e)?;
+                writer.flush()?;
+            }
+            RunOutput::Checkpoint(state) => save(Some(*state), &mut writer)?,
+            // A finished stream is marked so, so that a restart does not run it twice.
+            RunOutput::Ended(Ending::Finish) => save(None, &mut writer)?,
+            RunOutput::Ended(Ending::Pause) => {}
+        }
+        Ok(())
     })?;
+    writer.flush()?;
     Ok(())
 }
 
 fn cmd_watch(args: LiveArgs) -> Result<()> {
     let config = args.config.load()?;
     let shutdown = shutdown_flag()?;
-    let source = WatchSource::start(&args.dir, &config.input, &config.watch, shutdown.clone(), None)?;
-    run_live(
-        Box::new(source),
-        &args.dir,
-        &config,
-        args.library.as_deref(),
-        args.events.as_deref(),
-        args.capacity,
-        shutdown,
-        false,
-    )
+    let (codebook, fingerprint, start) = live_start(&args.live)?;
+    let Some(start) = start else { return Ok(()) };
+    let source = WatchSource::start(&args.dir, &config.input, &config.watch, shutdown.clone(), start.resume_after)?;
+    run_live(Box::new(source), &args.live, &config, codebook, fingerprint, start, shutdown, false)
 }
 
 fn cmd_replay(args: ReplayArgs) -> Result<()> {
     let config = args.config.load()?;
     let shutdown = shutdown_flag()?;
-    let mut source = ReplaySource::open(&args.seq, &config.input, None)?;
+    let (codebook, fingerprint, start) = live_start(&args.live)?;
+    let Some(start) = start else { return Ok(()) };
+    let mut source = ReplaySource::open(&args.seq, &config.input, start.resume_after)?;
     if args.realtime {
         source = source.with_pacing(Box::new(SystemClock::new()));
     }
-    run_live(
-        Box::new(source),
-        &args.seq,
-        &config,
-        args.library.as_deref(),
-        args.events.as_deref(),
-        args.capacity,
-        shutdown,
-        true,
-    )
+    run_live(Box::new(source), &args.live, &config, codebook, fingerprint, start, shutdown, true)
 }
 
 fn is_broken_pipe(e: &anyhow::Error) -> bool {

@@ -35,6 +35,8 @@ pub enum Input {
         origin: String,
         /// Reason.
         message: String,
+        /// Stream position the unreadable file occupies, if any (for resuming after it).
+        position: Option<u64>,
     },
     /// Frames that never arrived.
     Gap {
@@ -64,7 +66,7 @@ impl From<SourceItem> for Input {
                     SourceError::Read { error, .. } | SourceError::Rejected { error, .. } => read_error_origin(error),
                     SourceError::Late { path, .. } | SourceError::Source { path, .. } => path.clone(),
                 };
-                Input::Error { origin, message: e.to_string() }
+                Input::Error { origin, message: e.to_string(), position: e.index() }
             }
         }
     }
@@ -106,6 +108,8 @@ pub struct FrontStage {
     strain: StrainStage,
     on_error: OnError,
     last_index: Option<u64>,
+    /// Last stream position consumed (a frame's index, or an unreadable file's position).
+    last_position: Option<u64>,
     last_time: Option<f64>,
     /// Frames rejected so far.
     pub errors: u64,
@@ -119,6 +123,7 @@ impl FrontStage {
             strain: StrainStage::new(topology, &config.strain),
             on_error: config.input.on_error,
             last_index: None,
+            last_position: None,
             last_time: None,
             errors: 0,
         }
@@ -147,10 +152,16 @@ impl FrontStage {
                     return reject(self, frame.origin.clone(), err.to_string());
                 }
                 self.last_index = Some(frame.index);
+                self.last_position = self.last_position.max(Some(frame.index));
                 self.last_time = Some(frame.time);
                 FrontOutput::Strain(self.strain.push(&frame))
             }
-            Input::Error { origin, message } => reject(self, origin, message),
+            Input::Error { origin, message, position } => {
+                if position.is_some() {
+                    self.last_position = self.last_position.max(position);
+                }
+                reject(self, origin, message)
+            }
             Input::Gap { after_number, missing } => FrontOutput::Event(Event::Gap { after_number, missing }),
         }
     }
@@ -420,16 +431,100 @@ pub fn run_direct(mut pipeline: Pipeline, inputs: impl IntoIterator<Item = Input
     events
 }
 
+/// The whole pipeline's state at a frame boundary: what a checkpoint holds.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct PipelineState {
+    /// Format version of the state (bumped on incompatible changes).
+    pub version: u32,
+    /// Last stream position the state includes (`None` before any): a resumed source starts after it.
+    pub last_position: Option<u64>,
+    /// Stream inputs consumed (frames and errors), for resuming the source.
+    pub consumed: u64,
+    /// The stages.
+    pub pipeline: Pipeline,
+}
+
+/// Version of [`PipelineState`].
+pub const STATE_VERSION: u32 = 1;
+
+impl Pipeline {
+    /// Index of the last frame accepted by the front stage.
+    pub fn last_frame(&self) -> Option<u64> {
+        self.front.last_index
+    }
+
+    /// The post stage, mutably (to re-attach a codebook after loading a checkpoint).
+    pub fn post_mut(&mut self) -> &mut PostStage {
+        &mut self.post
+    }
+}
+
+/// What the threaded runtime hands its sink, in stream order.
+#[derive(Debug, Clone)]
+pub enum RunOutput {
+    /// An event.
+    Event(Event),
+    /// A consistent snapshot of every stage after the same input (every `checkpoint_every` frames, and at
+    /// the end of input when it was not a true end of stream).
+    Checkpoint(Box<PipelineState>),
+    /// The last output: how the run ended.
+    Ended(Ending),
+}
+
+/// How the threaded runtime ends.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Ending {
+    /// The input is complete: open segments end, pending key frames are emitted, a summary follows.
+    Finish,
+    /// The input pauses (shutdown with a state file): a last checkpoint is taken instead of finishing, so
+    /// that a resumed run continues the event log exactly.
+    Pause,
+}
+
+/// A checkpoint marker on its way through the stages, each adding its own state.
+struct Marker {
+    last_position: Option<u64>,
+    consumed: u64,
+    front: FrontStage,
+    labels: Option<Labeler>,
+    segments: Option<SegmentStage>,
+}
+
+impl Marker {
+    fn complete(self, post: &PostStage) -> Box<PipelineState> {
+        Box::new(PipelineState {
+            version: STATE_VERSION,
+            last_position: self.last_position,
+            consumed: self.consumed,
+            pipeline: Pipeline {
+                front: self.front,
+                labels: self.labels.expect("the label stage fills the marker"),
+                segments: self.segments.expect("the segment stage fills the marker"),
+                post: post.clone(),
+                stopped: false,
+            },
+        })
+    }
+}
+
 enum StrainMsg {
     Strain(StrainFrame),
     Event(Event),
-    End { errors: u64 },
+    Checkpoint(Box<Marker>),
+    End { errors: u64, ending: Ending, marker: Option<Box<Marker>> },
 }
 
 enum LabelMsg {
     Labels(LabelFrame),
     Event(Event),
-    End { errors: u64 },
+    Checkpoint(Box<Marker>),
+    End { errors: u64, ending: Ending, marker: Option<Box<Marker>> },
+}
+
+enum SegMsg {
+    Event(Event),
+    Checkpoint(Box<Marker>),
+    End { ending: Ending, marker: Option<Box<Marker>> },
 }
 
 /// Runs the pipeline one thread per stage, connected by bounded channels of `capacity` (back-pressure: a
@@ -441,13 +536,57 @@ where
     I::IntoIter: Send,
     S: FnMut(Event) -> Result<(), E>,
 {
-    let cap = capacity.max(1);
+    let options = RunOptions { capacity, checkpoint_every: None, consumed: 0 };
+    run_threaded_with(pipeline, inputs, options, &|| Ending::Finish, |out| match out {
+        RunOutput::Event(e) => sink(e),
+        RunOutput::Checkpoint(_) | RunOutput::Ended(_) => Ok(()),
+    })
+}
+
+/// Options of [`run_threaded_with`].
+#[derive(Debug, Clone, Copy)]
+pub struct RunOptions {
+    /// Bounded channel capacity between stages.
+    pub capacity: usize,
+    /// Take a checkpoint every this many frames (`None`: never).
+    pub checkpoint_every: Option<u64>,
+    /// Inputs already consumed before this run (a resumed run), carried into the checkpoints.
+    pub consumed: u64,
+}
+
+/// As [`run_threaded`], with checkpoints: the front stage inserts a marker after every
+/// `checkpoint_every` frames; each stage adds its state to the marker as it passes, so the snapshot the sink
+/// receives is consistent (every stage after the same input) and comes after exactly the events that input
+/// produced. `ending()` is asked once the input ends: [`Ending::Pause`] takes a last checkpoint instead of
+/// finishing the stream.
+pub fn run_threaded_with<I, S, E>(
+    pipeline: Pipeline,
+    inputs: I,
+    options: RunOptions,
+    ending: &(dyn Fn() -> Ending + Sync),
+    mut sink: S,
+) -> Result<(), E>
+where
+    I: IntoIterator<Item = Input> + Send,
+    I::IntoIter: Send,
+    S: FnMut(RunOutput) -> Result<(), E>,
+{
+    let cap = options.capacity.max(1);
     let Pipeline { mut front, mut labels, mut segments, mut post, .. } = pipeline;
     let (in_tx, in_rx): (Sender<Input>, Receiver<Input>) = bounded(cap);
     let (strain_tx, strain_rx) = bounded::<StrainMsg>(cap);
     let (label_tx, label_rx) = bounded::<LabelMsg>(cap);
-    let (seg_tx, seg_rx) = bounded::<Option<Event>>(cap);
-    let (out_tx, out_rx) = bounded::<Option<Event>>(cap);
+    let (seg_tx, seg_rx) = bounded::<SegMsg>(cap);
+    let (out_tx, out_rx) = bounded::<Option<RunOutput>>(cap);
+    let marker = |front: &FrontStage, consumed: u64| {
+        Box::new(Marker {
+            last_position: front.last_position,
+            consumed,
+            front: front.clone(),
+            labels: None,
+            segments: None,
+        })
+    };
     std::thread::scope(|scope| {
         // Owned by this closure, so that an early return (sink error) drops it and unblocks the stages.
         let out_rx = out_rx;
@@ -459,27 +598,52 @@ where
             }
         });
         scope.spawn(move || {
+            let mut consumed = options.consumed;
+            let mut frames_since = 0u64;
+            let mut stopped = false;
             for input in in_rx.iter() {
-                let msg = match front.push(input) {
-                    FrontOutput::Strain(s) => StrainMsg::Strain(s),
-                    FrontOutput::Event(e) => StrainMsg::Event(e),
+                consumed += 1;
+                let (msg, is_frame) = match front.push(input) {
+                    FrontOutput::Strain(s) => (StrainMsg::Strain(s), true),
+                    FrontOutput::Event(e) => (StrainMsg::Event(e), false),
                     FrontOutput::Stop(e) => {
                         let _ = strain_tx.send(StrainMsg::Event(e));
+                        stopped = true;
                         break;
                     }
                 };
                 if strain_tx.send(msg).is_err() {
                     return;
                 }
+                frames_since += is_frame as u64;
+                if let Some(every) = options.checkpoint_every
+                    && frames_since >= every
+                {
+                    frames_since = 0;
+                    if strain_tx.send(StrainMsg::Checkpoint(marker(&front, consumed))).is_err() {
+                        return;
+                    }
+                }
             }
-            let _ = strain_tx.send(StrainMsg::End { errors: front.errors });
+            let how = if stopped { Ending::Finish } else { ending() };
+            let marker = (how == Ending::Pause).then(|| marker(&front, consumed));
+            let _ = strain_tx.send(StrainMsg::End { errors: front.errors, ending: how, marker });
         });
         scope.spawn(move || {
             for msg in strain_rx.iter() {
                 let out = match msg {
                     StrainMsg::Strain(s) => LabelMsg::Labels(labels.push(s)),
                     StrainMsg::Event(e) => LabelMsg::Event(e),
-                    StrainMsg::End { errors } => LabelMsg::End { errors },
+                    StrainMsg::Checkpoint(mut m) => {
+                        m.labels = Some(labels.clone());
+                        LabelMsg::Checkpoint(m)
+                    }
+                    StrainMsg::End { errors, ending, mut marker } => {
+                        if let Some(m) = &mut marker {
+                            m.labels = Some(labels.clone());
+                        }
+                        LabelMsg::End { errors, ending, marker }
+                    }
                 };
                 if label_tx.send(out).is_err() {
                     return;
@@ -491,18 +655,30 @@ where
                 let events = match msg {
                     LabelMsg::Labels(l) => segments.push(&l),
                     LabelMsg::Event(e) => vec![e],
-                    LabelMsg::End { errors } => {
-                        for e in segments.finish(errors) {
-                            if seg_tx.send(Some(e)).is_err() {
-                                return;
+                    LabelMsg::Checkpoint(mut m) => {
+                        m.segments = Some(segments.clone());
+                        if seg_tx.send(SegMsg::Checkpoint(m)).is_err() {
+                            return;
+                        }
+                        continue;
+                    }
+                    LabelMsg::End { errors, ending, mut marker } => {
+                        if ending == Ending::Finish {
+                            for e in segments.finish(errors) {
+                                if seg_tx.send(SegMsg::Event(e)).is_err() {
+                                    return;
+                                }
                             }
                         }
-                        let _ = seg_tx.send(None);
+                        if let Some(m) = &mut marker {
+                            m.segments = Some(segments.clone());
+                        }
+                        let _ = seg_tx.send(SegMsg::End { ending, marker });
                         return;
                     }
                 };
                 for e in events {
-                    if seg_tx.send(Some(e)).is_err() {
+                    if seg_tx.send(SegMsg::Event(e)).is_err() {
                         return;
                     }
                 }
@@ -511,14 +687,27 @@ where
         scope.spawn(move || {
             for msg in seg_rx.iter() {
                 match msg {
-                    Some(e) => {
+                    SegMsg::Event(e) => {
                         for out in post.push(e) {
-                            if out_tx.send(Some(out)).is_err() {
+                            if out_tx.send(Some(RunOutput::Event(out))).is_err() {
                                 return;
                             }
                         }
                     }
-                    None => {
+                    SegMsg::Checkpoint(m) => {
+                        if out_tx.send(Some(RunOutput::Checkpoint(m.complete(&post)))).is_err() {
+                            return;
+                        }
+                    }
+                    SegMsg::End { ending, marker } => {
+                        if let Some(m) = marker
+                            && out_tx.send(Some(RunOutput::Checkpoint(m.complete(&post)))).is_err()
+                        {
+                            return;
+                        }
+                        if out_tx.send(Some(RunOutput::Ended(ending))).is_err() {
+                            return;
+                        }
                         let _ = out_tx.send(None);
                         return;
                     }
@@ -527,11 +716,10 @@ where
         });
         for msg in out_rx.iter() {
             match msg {
-                Some(e) => sink(e)?,
+                Some(out) => sink(out)?,
                 None => break,
             }
         }
-        // Dropping the receiver makes every stage's next send fail, so the threads wind down.
         drop(out_rx);
         Ok(())
     })

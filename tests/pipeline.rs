@@ -179,7 +179,10 @@ fn faulty_inputs() -> (Topology, Vec<Input>) {
         faces.swap(0, 1);
         f.faces = Some(Arc::new(faces));
     }
-    ins.insert(9, Input::Error { origin: "synthetic/broken.obj".into(), message: "line 3: not a number".into() });
+    ins.insert(
+        9,
+        Input::Error { origin: "synthetic/broken.obj".into(), message: "line 3: not a number".into(), position: None },
+    );
     (topo, ins)
 }
 
