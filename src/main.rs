@@ -802,6 +802,8 @@ fn run_live(
                 match source.next_item() {
                     Some(SourceItem::Frame(f)) => break f,
                     Some(item) => early.push(Input::from(item)),
+                    // Stopped before anything arrived: nothing to do.
+                    None if shutdown.load(Ordering::Relaxed) => return Ok(()),
                     None => bail!("the stream ended before its first readable frame"),
                 }
             };
@@ -873,6 +875,7 @@ fn cmd_watch(args: LiveArgs) -> Result<()> {
     let (codebook, fingerprint, start) = live_start(&args.live)?;
     let Some(start) = start else { return Ok(()) };
     let source = WatchSource::start(&args.dir, &config.input, &config.watch, shutdown.clone(), start.resume_after)?;
+    eprintln!("watching {} (SIGINT or SIGTERM to stop)", args.dir.display());
     run_live(Box::new(source), &args.live, &config, codebook, fingerprint, start, shutdown, false)
 }
 
