@@ -4,7 +4,8 @@
 //! Numbering is that of [`crate::io::sequence`] and matches [`super::watch::WatchSource`] on the same
 //! files: positions in number order (a file that fails to read keeps its position and yields
 //! [`SourceItem::Error`]), times `(number - first) / input.fps` (PC2: from the header), holes in the
-//! numbering yield [`SourceItem::Gap`] before the next frame. It does not check topology or resample.
+//! numbering yield [`SourceItem::Gap`] before the next frame. Files in a `rejected/` subdirectory (left by
+//! `watch`) keep their positions too. It does not check topology or resample.
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -48,7 +49,26 @@ impl ReplaySource {
     /// stem beside it (else use [`ReplaySource::open_pc2`]). `resume_after = Some(i)` skips positions `<= i`.
     pub fn open(path: &Path, input: &InputSettings, resume_after: Option<u64>) -> Result<Self, ReadError> {
         if path.is_dir() {
-            let files = list_frame_files(path)?;
+            let mut files = list_frame_files(path)?;
+            // A directory that `watch` followed keeps its rejected files in `rejected/`; they keep their
+            // stream positions (and fail again), so that a replay numbers frames as the watch did.
+            let rejected = path.join(super::watch::REJECTED_DIR);
+            if rejected.is_dir() {
+                let late = |p: &Path| {
+                    let mut note = p.as_os_str().to_owned();
+                    note.push(".error.txt");
+                    std::fs::read_to_string(note).is_ok_and(|t| t.starts_with(super::watch::LATE_PREFIX))
+                };
+                files.extend(list_frame_files(&rejected)?.into_iter().filter(|(_, p)| !late(p)));
+                files.sort();
+                if let Some(w) = files.windows(2).find(|w| w[0].0 == w[1].0) {
+                    return Err(ReadError::DuplicateNumber {
+                        number: w[0].0,
+                        first: w[0].1.display().to_string(),
+                        second: w[1].1.display().to_string(),
+                    });
+                }
+            }
             if files.is_empty() {
                 return Err(ReadError::Content {
                     origin: path.display().to_string(),

@@ -31,7 +31,7 @@ use crate::io::sequence::{frame_number, frame_time, read_frame_file};
 /// Name of the directory (inside the watched one) where rejected files go.
 pub const REJECTED_DIR: &str = "rejected";
 /// First word of the `.error.txt` of a file rejected for arriving after its gap was reported.
-const LATE_PREFIX: &str = "late:";
+pub(crate) const LATE_PREFIX: &str = "late:";
 /// Bound of the notify event queue; when it overflows the directory is listed again instead.
 const EVENT_QUEUE: usize = 4096;
 
