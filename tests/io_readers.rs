@@ -383,3 +383,136 @@ fn replay_numbers_gaps_errors_resume_and_pacing() {
         assert!((t - now).abs() < 1e-12, "frame at {t} yielded at {now}");
     }
 }
+
+/// Plain fan triangulation, the oracle of the generated-file properties.
+fn fan(polygons: &[Vec<u32>]) -> Vec<[u32; 3]> {
+    let mut out = Vec::new();
+    for p in polygons {
+        for i in 1..p.len() - 1 {
+            out.push([p[0], p[i], p[i + 1]]);
+        }
+    }
+    out
+}
+
+fn polygons_strategy(v: usize) -> impl Strategy<Value = Vec<Vec<u32>>> {
+    proptest::collection::vec(proptest::collection::vec(0..v as u32, 3..7), 0..12)
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 128, ..ProptestConfig::default() })]
+
+    /// OBJ text in every face form, with negative indices, tabs, CRLF and comments, reads back to the
+    /// written vertices and the oracle's triangles.
+    #[test]
+    fn generated_obj_reads_as_the_oracle_says(
+        (positions, polygons) in proptest::collection::vec(proptest::array::uniform3(any::<f64>().prop_filter("finite", |x| x.is_finite())), 3..20)
+            .prop_flat_map(|p| { let n = p.len(); (Just(p), polygons_strategy(n)) }),
+        style in proptest::collection::vec((0usize..4, any::<bool>(), 0usize..3), 64),
+        crlf in any::<bool>(),
+    ) {
+        let eol = if crlf { "\r\n" } else { "\n" };
+        let mut text = format!("# generated{eol}o thing{eol}");
+        for p in &positions {
+            text += &format!("v {:?}\t{:?}  {:?}{eol}", p[0], p[1], p[2]);
+        }
+        text += &format!("vt 0.5 0.5{eol}vn 0 0 1{eol}");
+        let v = positions.len() as i64;
+        for (i, poly) in polygons.iter().enumerate() {
+            let mut line = String::from("f");
+            for (j, &x) in poly.iter().enumerate() {
+                let (form, negative, sep) = style[(i * 7 + j) % style.len()];
+                let n = if negative { x as i64 - v } else { x as i64 + 1 };
+                line += [" ", "\t", "   "][sep];
+                line += &match form {
+                    0 => format!("{n}"),
+                    1 => format!("{n}/1"),
+                    2 => format!("{n}//1"),
+                    _ => format!("{n}/1/1"),
+                };
+            }
+            text += &line;
+            text += eol;
+        }
+        let m = parse_obj(text.as_bytes(), "gen.obj").unwrap();
+        prop_assert_eq!(m.positions, positions);
+        prop_assert_eq!(m.faces, fan(&polygons));
+    }
+
+    /// PLY files of every encoding, coordinate type and list type, written by a plain encoder, read back
+    /// to the written geometry.
+    #[test]
+    fn generated_ply_reads_back_in_every_encoding_and_type(
+        (positions, polygons) in proptest::collection::vec(proptest::array::uniform3(any::<f32>().prop_filter("finite", |x| x.is_finite())), 3..40)
+            .prop_flat_map(|p| { let n = p.len(); (Just(p), polygons_strategy(n)) }),
+        encoding in 0usize..3,
+        double in any::<bool>(),
+        count_type in 0usize..6,
+        item_type in 0usize..6,
+        extra in any::<bool>(),
+    ) {
+        // name, size, and whether it is signed
+        const INT_TYPES: [(&str, usize, bool); 6] =
+            [("uchar", 1, false), ("char", 1, true), ("ushort", 2, false), ("short", 2, true), ("uint", 4, false), ("int32", 4, true)];
+        let (cname, csize, _) = INT_TYPES[count_type];
+        let (iname, isize, _) = INT_TYPES[item_type];
+        let big = encoding == 2;
+        let put_int = |out: &mut Vec<u8>, x: u32, size: usize| {
+            let b = if big { x.to_be_bytes() } else { x.to_le_bytes() };
+            if big { out.extend_from_slice(&b[4 - size..]) } else { out.extend_from_slice(&b[..size]) }
+        };
+        let format = ["ascii", "binary_little_endian", "binary_big_endian"][encoding];
+        let ftype = if double { "double" } else { "float" };
+        let mut out = format!(
+            "ply\nformat {format} 1.0\nelement vertex {}\nproperty uchar quality\nproperty {ftype} x\nproperty {ftype} y\n\
+             property {ftype} z\nelement face {}\nproperty list {cname} {iname} vertex_indices\n",
+            positions.len(), polygons.len()
+        ).into_bytes();
+        if extra {
+            out.extend_from_slice(b"element material 1\nproperty list uchar float weights\nproperty short id\n");
+        }
+        out.extend_from_slice(b"end_header\n");
+        for p in &positions {
+            if encoding == 0 {
+                let q = p.map(f64::from);
+                let line = if double { format!("7 {:?} {:?} {:?}\n", q[0], q[1], q[2]) } else { format!("7 {:?} {:?} {:?}\n", p[0], p[1], p[2]) };
+                out.extend(line.bytes());
+            } else {
+                out.push(7);
+                for &x in p {
+                    if double {
+                        out.extend_from_slice(&if big { f64::from(x).to_be_bytes() } else { f64::from(x).to_le_bytes() });
+                    } else {
+                        out.extend_from_slice(&if big { x.to_be_bytes() } else { x.to_le_bytes() });
+                    }
+                }
+            }
+        }
+        for poly in &polygons {
+            if encoding == 0 {
+                let idx: Vec<String> = poly.iter().map(u32::to_string).collect();
+                out.extend(format!("{} {}\n", poly.len(), idx.join(" ")).bytes());
+            } else {
+                put_int(&mut out, poly.len() as u32, csize);
+                for &x in poly {
+                    put_int(&mut out, x, isize);
+                }
+            }
+        }
+        if extra {
+            if encoding == 0 {
+                out.extend_from_slice(b"2 0.5 0.25 -3\n");
+            } else {
+                out.push(2);
+                for w in [0.5f32, 0.25] {
+                    out.extend_from_slice(&if big { w.to_be_bytes() } else { w.to_le_bytes() });
+                }
+                out.extend_from_slice(&if big { (-3i16).to_be_bytes() } else { (-3i16).to_le_bytes() });
+            }
+        }
+        let m = parse_ply(&out, "gen.ply").unwrap();
+        let want: Vec<Vec3> = positions.iter().map(|p| p.map(f64::from)).collect();
+        prop_assert_eq!(m.positions, want);
+        prop_assert_eq!(m.faces, fan(&polygons));
+    }
+}

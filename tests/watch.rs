@@ -203,3 +203,11 @@ fn resuming_keeps_positions_of_rejected_files_and_skips_processed_ones() {
     assert_eq!(run(Some(2)), full[3..].to_vec());
     assert_eq!(run(Some(9)), Vec::<String>::new());
 }
+
+#[test]
+fn sigterm_sets_the_shutdown_flag() {
+    let flag = strainmatch::sources::shutdown_on_signals().unwrap();
+    assert!(!flag.load(Ordering::SeqCst));
+    signal_hook::low_level::raise(signal_hook::consts::SIGTERM).unwrap();
+    assert!(flag.load(Ordering::SeqCst));
+}

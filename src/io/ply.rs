@@ -334,7 +334,13 @@ fn read_ascii(
                         if ei == ctx.vertex_el
                             && let Some(axis) = ctx.wanted.xyz.iter().position(|&a| a == pi)
                         {
-                            let x = fast_float2::parse::<f64, _>(tok).map_err(|_| {
+                            // A `float` property holds the f32 nearest to the text, as a binary file would.
+                            let parsed = if *t == Scalar::F32 {
+                                fast_float2::parse::<f32, _>(tok).map(f64::from)
+                            } else {
+                                fast_float2::parse::<f64, _>(tok)
+                            };
+                            let x = parsed.map_err(|_| {
                                 lerr(line, format!("vertex {k}: {} value {:?} is not a number", show(pname), show(tok)))
                             })?;
                             if !x.is_finite() {

@@ -167,3 +167,17 @@ impl Clock for FakeClock {
         self.advance(secs);
     }
 }
+
+/// A shutdown flag set by SIGINT or SIGTERM, for [`watch::WatchSource::start`] and the runtime: the first
+/// signal sets it (the pipeline drains and the program exits 0); a second one while it is set exits at
+/// once with status 1, for a pipeline that does not drain.
+pub fn shutdown_on_signals() -> std::io::Result<Arc<std::sync::atomic::AtomicBool>> {
+    use signal_hook::consts::{SIGINT, SIGTERM};
+    let flag = Arc::new(std::sync::atomic::AtomicBool::new(false));
+    for signal in [SIGINT, SIGTERM] {
+        // Registered first, so it sees the flag as it was before this signal set it.
+        signal_hook::flag::register_conditional_shutdown(signal, 1, flag.clone())?;
+        signal_hook::flag::register(signal, flag.clone())?;
+    }
+    Ok(flag)
+}
