@@ -375,24 +375,25 @@ impl WatchSource {
     /// Makes progress with what is known; returns whether anything happened.
     fn step(&mut self, allow_timeouts: bool) -> bool {
         let now = self.clock.now();
-        // Late and already-processed files first.
-        if let Some(expect) = self.expect
-            && let Some((&n, _)) = self.pending.first_key_value()
-            && n < expect
-        {
-            let p = self.pending.remove(&n).expect("key just seen");
-            if self.reported_missing.contains(&n) {
-                if !matches!(p.state, State::Complete { .. }) {
-                    self.pending.insert(n, p);
-                    return false;
+        // Late and already-processed files first; a late file still being written blocks nothing.
+        if let Some(expect) = self.expect {
+            let below: Vec<u64> = self.pending.range(..expect).map(|(&n, _)| n).collect();
+            for n in below {
+                if !self.reported_missing.contains(&n) {
+                    self.pending.remove(&n);
+                    continue;
                 }
+                if !self.pending.get(&n).is_some_and(|p| matches!(p.state, State::Complete { .. })) {
+                    continue;
+                }
+                let Some(p) = self.pending.remove(&n) else { continue };
                 self.reported_missing.remove(&n);
                 let reason = format!("{LATE_PREFIX} frame number {n} arrived after its gap was reported");
                 let moved_to = self.reject(&p.path, &reason);
                 let path = p.path.display().to_string();
                 self.ready.push_back(SourceItem::Error(SourceError::Late { path, number: n, moved_to }));
+                return true;
             }
-            return true;
         }
         let expect = match self.expect {
             Some(e) => e,
