@@ -516,3 +516,23 @@ proptest! {
         prop_assert_eq!(m.faces, fan(&polygons));
     }
 }
+
+/// Regression (found by the `ply` fuzz target): an element without properties and a huge count used to
+/// make the binary reader loop for ever over zero-byte records.
+#[test]
+fn an_empty_element_with_a_huge_count_is_skipped_at_once() {
+    let mut bytes = b"ply\nformat binary_little_endian 1.0\nelement nothing 9223372036854775807\n\
+                      element vertex 3\nproperty float x\nproperty float y\nproperty float z\n\
+                      element face 1\nproperty list uchar int vertex_indices\nend_header\n"
+        .to_vec();
+    for x in [0f32, 0., 0., 1., 0., 0., 0., 1., 0.] {
+        bytes.extend_from_slice(&x.to_le_bytes());
+    }
+    bytes.push(3);
+    for i in [0i32, 1, 2] {
+        bytes.extend_from_slice(&i.to_le_bytes());
+    }
+    let m = parse_ply(&bytes, "empty.ply").unwrap();
+    assert_eq!(m.faces, vec![[0, 1, 2]]);
+    assert_eq!(m.positions.len(), 3);
+}

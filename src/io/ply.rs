@@ -444,6 +444,10 @@ fn read_binary(
                 Property::List { .. } => None,
             })
             .sum();
+        if fixed == Some(0) {
+            // Records without properties hold no bytes, however many the header declares.
+            continue;
+        }
         for k in 0..el.count {
             if let Some(size) = fixed
                 && body.len() - pos < size
