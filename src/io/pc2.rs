@@ -56,8 +56,8 @@ impl Pc2Header {
         let start = f32_at(20);
         let sample_rate = f32_at(24);
         let samples = i32_at(28);
-        if points < 0 {
-            return Err(berr(16, format!("negative point count {points}")));
+        if points <= 0 {
+            return Err(berr(16, format!("point count {points}; a PC2 cache needs at least one point per sample")));
         }
         if !start.is_finite() {
             return Err(berr(20, format!("start time {start} is not finite")));
@@ -78,7 +78,8 @@ impl Pc2Header {
 
     /// Byte offset of sample `k`.
     pub fn frame_offset(&self, k: u32) -> u64 {
-        HEADER_LEN as u64 + u64::from(k) * self.frame_len()
+        // Saturating: a corrupt header may promise more bytes than a u64 counts (never a real file).
+        (HEADER_LEN as u64).saturating_add(u64::from(k).saturating_mul(self.frame_len()))
     }
 
     /// Time stamp of sample `k` in seconds: `start + k / sample_rate`.
@@ -273,6 +274,17 @@ mod tests {
         let mut neg = good.clone();
         neg[16..20].copy_from_slice(&(-1i32).to_le_bytes());
         assert_eq!(at(&neg), 16);
+        // Regression (found by the pc2 fuzz target): zero points and 2^31 - 1 samples fit in 32 bytes
+        // and used to allocate 2^31 frames.
+        let mut empty = good[..32].to_vec();
+        empty[16..20].copy_from_slice(&0i32.to_le_bytes());
+        empty[28..32].copy_from_slice(&i32::MAX.to_le_bytes());
+        assert_eq!(at(&empty), 16);
+        // Regression (pc2 fuzz target): 2^31 - 1 samples of 2^31 - 1 points overflowed the offset arithmetic.
+        let mut huge = good[..32].to_vec();
+        huge[16..20].copy_from_slice(&i32::MAX.to_le_bytes());
+        huge[28..32].copy_from_slice(&i32::MAX.to_le_bytes());
+        assert_eq!(at(&huge), 32);
         assert_eq!(at(&good[..good.len() - 1]), good.len() as u64 - 1);
         let mut nan = good.clone();
         nan[32 + 12 + 4..32 + 12 + 8].copy_from_slice(&f32::NAN.to_le_bytes());
