@@ -122,7 +122,7 @@ pub struct Labeler {
 }
 
 impl Labeler {
-    /// A labeler for a live stream. Fails for the `global` policy (see [`Labeler::with_global_sigma`]).
+    /// A labeler for a live stream. Fails for the `global` policy (see [`Labeler::with_global_mean`]).
     pub fn new(topology: &Topology, settings: &LabelSettings) -> Result<Self, LabelError> {
         if settings.sigma == SigmaPolicy::Global {
             return Err(LabelError::GlobalNeedsSequence);

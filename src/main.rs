@@ -582,7 +582,7 @@ fn cmd_demo(args: DemoArgs) -> Result<()> {
         writer.write(e.clone())?;
     }
     writer.flush()?;
-    result.codebook.save(&out.join("library.json"))?;
+    result.codebook.save(out.join("library.json"))?;
     let r = &result.similarity;
     render::heat_map(&r.names, &r.rho, None).write_png(&out.join("similarity.png"))?;
     fs::write(out.join("similarity.csv"), matrix_csv(&r.names, &r.rho))?;
@@ -731,6 +731,10 @@ fn shutdown_flag() -> Result<Arc<AtomicBool>> {
 
 /// Where a live command starts: afresh, or from a checkpoint.
 struct LiveStart {
+    /// The library, if any.
+    codebook: Option<Arc<Codebook>>,
+    /// Its file's fingerprint (checkpoints remember which library they were made with).
+    fingerprint: Option<u64>,
     pipeline: Option<Pipeline>,
     writer: EventWriter,
     resume_after: Option<u64>,
@@ -739,7 +743,7 @@ struct LiveStart {
 
 /// Loads the library (if any) and the checkpoint (if `--state` names an existing one); `None` when the
 /// checkpoint says the stream already ended.
-fn live_start(args: &LiveCommon) -> Result<(Option<Arc<Codebook>>, Option<u64>, Option<LiveStart>)> {
+fn live_start(args: &LiveCommon) -> Result<Option<LiveStart>> {
     let (codebook, fingerprint) = match &args.library {
         Some(p) => {
             let bytes = fs::read(p).with_context(|| format!("reading {}", p.display()))?;
@@ -757,7 +761,7 @@ fn live_start(args: &LiveCommon) -> Result<(Option<Arc<Codebook>>, Option<u64>, 
                     "{}: this stream already ended; nothing to resume (delete the state file to run it again)",
                     state_path.display()
                 );
-                return Ok((codebook, fingerprint, None));
+                return Ok(None);
             }
             let state = cp.state.context("the checkpoint holds no state")?;
             let mut pipeline = state.pipeline;
@@ -766,6 +770,8 @@ fn live_start(args: &LiveCommon) -> Result<(Option<Arc<Codebook>>, Option<u64>, 
             }
             tracing::info!(position = ?state.last_position, seq = cp.next_seq, "resuming from {}", state_path.display());
             Some(LiveStart {
+                codebook,
+                fingerprint,
                 pipeline: Some(pipeline),
                 writer: EventWriter::resume(args.events.as_deref(), cp.events_bytes, cp.next_seq)?,
                 resume_after: state.last_position,
@@ -773,13 +779,15 @@ fn live_start(args: &LiveCommon) -> Result<(Option<Arc<Codebook>>, Option<u64>, 
             })
         }
         None => Some(LiveStart {
+            codebook,
+            fingerprint,
             pipeline: None,
             writer: EventWriter::open(args.events.as_deref())?,
             resume_after: None,
             consumed: 0,
         }),
     };
-    Ok((codebook, fingerprint, start))
+    Ok(start)
 }
 
 /// Runs a live pipeline over `source` until it ends, writing events, checkpoints and the live view.
@@ -787,13 +795,11 @@ fn run_live(
     mut source: Box<dyn FrameSource>,
     args: &LiveCommon,
     config: &Config,
-    codebook: Option<Arc<Codebook>>,
-    fingerprint: Option<u64>,
     start: LiveStart,
     shutdown: Arc<AtomicBool>,
     stop_reading_on_shutdown: bool,
 ) -> Result<()> {
-    let LiveStart { pipeline, mut writer, consumed, .. } = start;
+    let LiveStart { codebook, fingerprint, pipeline, mut writer, consumed, .. } = start;
     let mut early = Vec::new();
     let (pipeline, first) = match pipeline {
         Some(p) => (p, None),
@@ -872,23 +878,21 @@ fn run_live(
 fn cmd_watch(args: LiveArgs) -> Result<()> {
     let config = args.config.load()?;
     let shutdown = shutdown_flag()?;
-    let (codebook, fingerprint, start) = live_start(&args.live)?;
-    let Some(start) = start else { return Ok(()) };
+    let Some(start) = live_start(&args.live)? else { return Ok(()) };
     let source = WatchSource::start(&args.dir, &config.input, &config.watch, shutdown.clone(), start.resume_after)?;
     eprintln!("watching {} (SIGINT or SIGTERM to stop)", args.dir.display());
-    run_live(Box::new(source), &args.live, &config, codebook, fingerprint, start, shutdown, false)
+    run_live(Box::new(source), &args.live, &config, start, shutdown, false)
 }
 
 fn cmd_replay(args: ReplayArgs) -> Result<()> {
     let config = args.config.load()?;
     let shutdown = shutdown_flag()?;
-    let (codebook, fingerprint, start) = live_start(&args.live)?;
-    let Some(start) = start else { return Ok(()) };
+    let Some(start) = live_start(&args.live)? else { return Ok(()) };
     let mut source = ReplaySource::open(&args.seq, &config.input, start.resume_after)?;
     if args.realtime {
         source = source.with_pacing(Box::new(SystemClock::new()));
     }
-    run_live(Box::new(source), &args.live, &config, codebook, fingerprint, start, shutdown, true)
+    run_live(Box::new(source), &args.live, &config, start, shutdown, true)
 }
 
 fn is_broken_pipe(e: &anyhow::Error) -> bool {
