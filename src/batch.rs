@@ -22,7 +22,7 @@ use crate::io::ReadError;
 use crate::labels::{Labeler, StrainSum};
 use crate::math::Vec3;
 use crate::mesh::{Frame, Topology, TopologyError};
-use crate::pipeline::{FrontOutput, FrontStage, Input, Observed, Pipeline, PipelineError};
+use crate::pipeline::{FrontOutput, FrontStage, Input, Observed, Pipeline, PipelineError, PostStage};
 use crate::render::SegmentBox;
 use crate::segment::Segment;
 use crate::sources::replay::ReplaySource;
@@ -149,9 +149,11 @@ fn global_mean_strain(inputs: impl Iterator<Item = Input>, topology: &Topology, 
     let mut prep = Labeler::with_global_mean(topology, &config.labels, 0.0);
     let mut sum = StrainSum::default();
     for input in inputs {
-        if let FrontOutput::Strain(mut s) = front.push(input) {
-            prep.prepare(&mut s.strain);
-            sum.add_frame(&s.strain);
+        for out in front.push(input) {
+            if let FrontOutput::Strain(mut s) = out {
+                prep.prepare(&mut s.strain);
+                sum.add_frame(&s.strain);
+            }
         }
     }
     sum.mean()
@@ -237,6 +239,17 @@ pub fn segment_sequence(
     keep: Keep,
     progress: &mut dyn FnMut(u64, u64),
 ) -> Result<SequenceRun, BatchError> {
+    segment_sequence_with(path, config, keep, None, progress)
+}
+
+/// As [`segment_sequence`], with a post stage (codebook labels and matching: `segment --library`).
+pub fn segment_sequence_with(
+    path: &Path,
+    config: &Config,
+    keep: Keep,
+    post: Option<PostStage>,
+    progress: &mut dyn FnMut(u64, u64),
+) -> Result<SequenceRun, BatchError> {
     let mut source = ReplaySource::open(path, &config.input, None)?;
     let total = source.len();
     let (first, early) = first_frame(&mut source, path)?;
@@ -245,6 +258,10 @@ pub fn segment_sequence(
         let mut again = ReplaySource::open(path, &config.input, None)?;
         Ok(Box::new(std::iter::from_fn(move || again.next_item().map(Input::from))))
     })?;
+    let mut pipeline = pipeline;
+    if let Some(post) = post {
+        pipeline.set_post(post);
+    }
     let inputs = early
         .into_iter()
         .chain(std::iter::once(Input::Frame(first)))

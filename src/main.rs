@@ -12,7 +12,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use strainmatch::batch::{Keep, segment_sequence};
+use strainmatch::batch::Keep;
 use strainmatch::checkpoint::Checkpoint;
 use strainmatch::codebook::Codebook;
 use strainmatch::config::Config;
@@ -205,6 +205,9 @@ struct SegmentArgs {
     /// Write each key-frame graph as Graphviz DOT into this directory.
     #[arg(long, value_name = "DIR")]
     dot_dir: Option<PathBuf>,
+    /// A library (from `library build`): key frames get their codebook label, and match events follow.
+    #[arg(long, short)]
+    library: Option<PathBuf>,
     #[command(flatten)]
     config: ConfigArgs,
 }
@@ -369,8 +372,12 @@ fn cmd_segment(args: SegmentArgs) -> Result<()> {
         labels: args.dump_labels.is_some() || args.image.is_some(),
         st: args.dump_st.is_some() || args.image.is_some(),
     };
+    let post = match &args.library {
+        Some(p) => Some(PostStage::with_codebook(Arc::new(Codebook::load(p)?), &config)?),
+        None => None,
+    };
     let bar = progress_bar(0, "segment");
-    let run = segment_sequence(&args.seq, &config, keep, &mut |done, total| {
+    let run = strainmatch::batch::segment_sequence_with(&args.seq, &config, keep, post, &mut |done, total| {
         bar.set_length(total);
         bar.set_position(done);
     })?;
@@ -650,7 +657,7 @@ fn cmd_library_build(args: LibraryBuildArgs) -> Result<()> {
         t.graphs,
         t.distinct_graphs,
         codebook.k(),
-        codebook.pca.dims()
+        codebook.pca.components()
     );
     Ok(())
 }
@@ -665,7 +672,7 @@ fn cmd_library_show(args: LibraryShowArgs) -> Result<()> {
         cb.k(),
         cb.d_bar,
         cb.prototypes.len(),
-        cb.pca.dims()
+        cb.pca.components()
     )?;
     writeln!(
         out,

@@ -18,6 +18,7 @@ use crate::codebook::{Codebook, ReferenceSequence};
 use crate::config::{Config, OnError};
 use crate::events::{Event, MatchEntry};
 use crate::io::ReadError;
+use crate::io::resample::Resampler;
 use crate::labels::{LabelError, LabelFrame, Labeler};
 use crate::mesh::{Frame, FrameError, Topology};
 use crate::segment::Segmenter;
@@ -90,7 +91,7 @@ pub enum PipelineError {
     Labels(#[from] LabelError),
 }
 
-/// Output of the front stage for one input.
+/// One output of the front stage (an input gives one, or with resampling zero or several).
 #[derive(Debug, Clone, PartialEq)]
 pub enum FrontOutput {
     /// A frame's strain.
@@ -107,6 +108,8 @@ pub struct FrontStage {
     topology: Topology,
     strain: StrainStage,
     on_error: OnError,
+    /// Resampling to `resample.fps`, when on; after the checks, before strain.
+    resampler: Option<Resampler>,
     last_index: Option<u64>,
     /// Last stream position consumed (a frame's index, or an unreadable file's position).
     last_position: Option<u64>,
@@ -122,6 +125,7 @@ impl FrontStage {
             topology: topology.clone(),
             strain: StrainStage::new(topology, &config.strain),
             on_error: config.input.on_error,
+            resampler: (config.resample.fps > 0.0).then(|| Resampler::new(config.resample.fps)),
             last_index: None,
             last_position: None,
             last_time: None,
@@ -129,15 +133,16 @@ impl FrontStage {
         }
     }
 
-    /// Checks and processes one input.
-    pub fn push(&mut self, input: Input) -> FrontOutput {
+    /// Checks and processes one input. A frame gives its strain; with resampling it gives the strain of
+    /// every resampled frame it completes (zero or more).
+    pub fn push(&mut self, input: Input) -> Vec<FrontOutput> {
         let reject = |this: &mut Self, origin: String, message: String| {
             this.errors += 1;
             let ev = Event::FrameError { origin, message };
-            match this.on_error {
+            vec![match this.on_error {
                 OnError::Skip => FrontOutput::Event(ev),
                 OnError::Stop => FrontOutput::Stop(ev),
-            }
+            }]
         };
         match input {
             Input::Frame(frame) => {
@@ -154,7 +159,10 @@ impl FrontStage {
                 self.last_index = Some(frame.index);
                 self.last_position = self.last_position.max(Some(frame.index));
                 self.last_time = Some(frame.time);
-                FrontOutput::Strain(self.strain.push(&frame))
+                match &mut self.resampler {
+                    None => vec![FrontOutput::Strain(self.strain.push(&frame))],
+                    Some(r) => r.push(frame).iter().map(|f| FrontOutput::Strain(self.strain.push(f))).collect(),
+                }
             }
             Input::Error { origin, message, position } => {
                 if position.is_some() {
@@ -162,7 +170,7 @@ impl FrontStage {
                 }
                 reject(self, origin, message)
             }
-            Input::Gap { after_number, missing } => FrontOutput::Event(Event::Gap { after_number, missing }),
+            Input::Gap { after_number, missing } => vec![FrontOutput::Event(Event::Gap { after_number, missing })],
         }
     }
 }
@@ -390,19 +398,21 @@ impl Pipeline {
             return Vec::new();
         }
         let mut out = Vec::new();
-        match self.front.push(input) {
-            FrontOutput::Strain(s) => {
-                observe(Observed::Strain(&s));
-                let l = self.labels.push(s);
-                observe(Observed::Labels(&l));
-                for e in self.segments.push(&l) {
-                    out.extend(self.post.push(e));
+        for front in self.front.push(input) {
+            match front {
+                FrontOutput::Strain(s) => {
+                    observe(Observed::Strain(&s));
+                    let l = self.labels.push(s);
+                    observe(Observed::Labels(&l));
+                    for e in self.segments.push(&l) {
+                        out.extend(self.post.push(e));
+                    }
                 }
-            }
-            FrontOutput::Event(e) => out.extend(self.post.push(e)),
-            FrontOutput::Stop(e) => {
-                out.extend(self.post.push(e));
-                self.stopped = true;
+                FrontOutput::Event(e) => out.extend(self.post.push(e)),
+                FrontOutput::Stop(e) => {
+                    out.extend(self.post.push(e));
+                    self.stopped = true;
+                }
             }
         }
         out
@@ -601,21 +611,23 @@ where
             let mut consumed = options.consumed;
             let mut frames_since = 0u64;
             let mut stopped = false;
-            for input in in_rx.iter() {
+            'inputs: for input in in_rx.iter() {
                 consumed += 1;
-                let (msg, is_frame) = match front.push(input) {
-                    FrontOutput::Strain(s) => (StrainMsg::Strain(s), true),
-                    FrontOutput::Event(e) => (StrainMsg::Event(e), false),
-                    FrontOutput::Stop(e) => {
-                        let _ = strain_tx.send(StrainMsg::Event(e));
-                        stopped = true;
-                        break;
+                for out in front.push(input) {
+                    let (msg, is_frame) = match out {
+                        FrontOutput::Strain(s) => (StrainMsg::Strain(s), true),
+                        FrontOutput::Event(e) => (StrainMsg::Event(e), false),
+                        FrontOutput::Stop(e) => {
+                            let _ = strain_tx.send(StrainMsg::Event(e));
+                            stopped = true;
+                            break 'inputs;
+                        }
+                    };
+                    if strain_tx.send(msg).is_err() {
+                        return;
                     }
-                };
-                if strain_tx.send(msg).is_err() {
-                    return;
+                    frames_since += is_frame as u64;
                 }
-                frames_since += is_frame as u64;
                 if let Some(every) = options.checkpoint_every
                     && frames_since >= every
                 {

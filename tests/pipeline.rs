@@ -287,3 +287,32 @@ fn a_failing_sink_stops_the_threads() {
     });
     assert_eq!(r, Err("sink closed"));
 }
+
+#[test]
+fn resampling_to_half_the_rate_halves_the_frames_in_both_drivers() {
+    let seq = generate(MotionKind::BendTwo, &MotionParams { frames: 41, ..Default::default() });
+    let topo = topology(&seq);
+    let mut config = Config::default();
+    config.events.frames = true;
+    config.resample.fps = 15.0;
+    let direct = run_direct(Pipeline::new(&topo, &config).unwrap(), inputs(&seq));
+    let times: Vec<f64> = direct
+        .iter()
+        .filter_map(|e| match e {
+            Event::Frame { time, .. } => Some(*time),
+            _ => None,
+        })
+        .collect();
+    // 41 frames at 30 fps span 0 ..= 4/3 s: 21 frames at 15 fps.
+    assert_eq!(times.len(), 21);
+    for (k, t) in times.iter().enumerate() {
+        assert!((t - k as f64 / 15.0).abs() < 1e-12, "frame {k} at {t}");
+    }
+    let mut threaded = Vec::new();
+    run_threaded(Pipeline::new(&topo, &config).unwrap(), inputs(&seq), 2, |e| {
+        threaded.push(e);
+        Ok::<(), ()>(())
+    })
+    .unwrap();
+    assert_eq!(threaded, direct);
+}

@@ -13,7 +13,7 @@ use crate::mesh::Frame;
 const TIME_EPS: f64 = 1e-9;
 
 /// Resamples pushed frames to `fps` frames per second.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct Resampler {
     fps: f64,
     previous: Option<Frame>,
