@@ -53,10 +53,9 @@ fn bench(c: &mut Criterion) {
     let mut index = 0u64;
     g.bench_function("strain_labels_segments", |b| {
         b.iter(|| {
-            let mut f = frames[index as usize % frames.len()].clone();
-            f.index = index;
+            let mut s = stage.push(&frames[index as usize % frames.len()]);
+            s.index = index;
             index += 1;
-            let s = stage.push(&f);
             let l = labeler.push(s);
             segmenter.push(&l).len()
         })

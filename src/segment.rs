@@ -146,11 +146,45 @@ struct Scratch {
     visited: Vec<u64>,
     stamp: u64,
     stack: Vec<u32>,
-    group: Vec<u32>,
+    groups: Groups,
     merged: Vec<u32>,
     region: Vec<u32>,
     st: Vec<bool>,
     uf: UnionFind,
+}
+
+/// One frame's groups of edge-adjacent deformed triangles, flattened (no allocation per group): group `g`
+/// has triangles `triangles[ends[g-1].0..ends[g].0]` (ascending) and links (the segments its triangles
+/// belonged to at the previous frame, first-seen order) `links[ends[g-1].1..ends[g].1]`.
+#[derive(Debug, Clone, Default)]
+struct Groups {
+    triangles: Vec<u32>,
+    links: Vec<SegmentId>,
+    ends: Vec<(usize, usize)>,
+}
+
+impl Groups {
+    fn clear(&mut self) {
+        self.triangles.clear();
+        self.links.clear();
+        self.ends.clear();
+    }
+
+    fn len(&self) -> usize {
+        self.ends.len()
+    }
+
+    fn start(&self, g: usize) -> (usize, usize) {
+        if g == 0 { (0, 0) } else { self.ends[g - 1] }
+    }
+
+    fn triangles(&self, g: usize) -> &[u32] {
+        &self.triangles[self.start(g).0..self.ends[g].0]
+    }
+
+    fn links(&self, g: usize) -> &[SegmentId] {
+        &self.links[self.start(g).1..self.ends[g].1]
+    }
 }
 
 impl Segmenter {
@@ -220,20 +254,25 @@ impl Segmenter {
         }
         scratch.stamp += 1;
         let stamp = scratch.stamp;
-        let mut groups: Vec<(Vec<u32>, Vec<SegmentId>)> = Vec::new();
+        let mut groups = std::mem::take(&mut scratch.groups);
+        groups.clear();
         for seed in 0..n {
             if !frame.deformed[seed] || scratch.visited[seed] == stamp {
                 continue;
             }
-            scratch.group.clear();
+            let (tri_start, link_start) = (groups.triangles.len(), groups.links.len());
             scratch.visited[seed] = stamp;
             scratch.stack.push(seed as u32);
-            let mut links: Vec<SegmentId> = Vec::new();
+            let mut last_link = NONE;
             while let Some(t) = scratch.stack.pop() {
-                scratch.group.push(t);
+                groups.triangles.push(t);
                 let prev = self.prev_segment[t as usize];
-                if prev != NONE && !links.contains(&prev) {
-                    links.push(prev);
+                // Neighbouring triangles mostly share their previous segment: skip the scan then.
+                if prev != NONE && prev != last_link {
+                    last_link = prev;
+                    if !groups.links[link_start..].contains(&prev) {
+                        groups.links.push(prev);
+                    }
                 }
                 for &u in self.topology.neighbours(t as usize) {
                     if frame.deformed[u as usize] && scratch.visited[u as usize] != stamp {
@@ -242,25 +281,25 @@ impl Segmenter {
                     }
                 }
             }
-            scratch.group.sort_unstable();
-            groups.push((scratch.group.clone(), links));
+            groups.triangles[tri_start..].sort_unstable();
+            groups.ends.push((groups.triangles.len(), groups.links.len()));
         }
 
         // 2. Union the previous segments that share a group (union-find over the live segments).
-        let index_of: HashMap<SegmentId, u32> = self.live.iter().enumerate().map(|(i, &s)| (s, i as u32)).collect();
+        // `live` is ascending, so a segment's index is found by binary search.
+        let live = &self.live;
+        let index_of = |s: &SegmentId| live.binary_search(s).expect("links point at live segments") as u32;
         scratch.uf.reset(self.live.len());
-        for (_, links) in &groups {
-            for w in links.windows(2) {
-                scratch.uf.union(index_of[&w[0]], index_of[&w[1]]);
+        for g in 0..groups.len() {
+            for w in groups.links(g).windows(2) {
+                scratch.uf.union(index_of(&w[0]), index_of(&w[1]));
             }
         }
         // For each class, the survivor is the member with the earliest start (then the smallest id).
         let mut class_members: BTreeMap<u32, Vec<SegmentId>> = BTreeMap::new();
         let mut linked = vec![false; self.live.len()];
-        for (_, links) in &groups {
-            for l in links {
-                linked[index_of[l] as usize] = true;
-            }
+        for l in &groups.links {
+            linked[index_of(l) as usize] = true;
         }
         for (i, &s) in self.live.iter().enumerate() {
             if linked[i] {
@@ -327,7 +366,8 @@ impl Segmenter {
         let mut born: Vec<SegmentId> = Vec::new();
         // Links are collected: the previous frame's assignment can be overwritten with this frame's.
         self.prev_segment.fill(NONE);
-        for (group, links) in &groups {
+        for g in 0..groups.len() {
+            let (group, links) = (groups.triangles(g), groups.links(g));
             let id = match links.first() {
                 Some(l) => *rename.get(l).unwrap_or(l),
                 None => {
@@ -352,6 +392,7 @@ impl Segmenter {
             }
         }
         now_live.sort_unstable();
+        scratch.groups = groups;
 
         // 4. Segments live at the previous frame and not continued have ended at p - 1.
         let mut segment_end = false;
