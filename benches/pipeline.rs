@@ -1,6 +1,7 @@
 //! Strain, labels and segmentation on a 50,000-triangle mesh, in triangle-frames per second
 //! (`cargo bench --bench pipeline`). The mesh is the bend-two cylinder at 100 × 251 vertices, 24 frames,
-//! cycled; frames are in memory, so parsing is excluded (the CLI benchmark in the README includes it).
+//! cycled, with vertex noise of 0.05 % of the diagonal (and once without); frames are in memory, so parsing
+//! is excluded (the CLI benchmark in the README includes it).
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use strainmatch::config::Config;
@@ -10,8 +11,8 @@ use strainmatch::segment::Segmenter;
 use strainmatch::strain::{StrainKernel, StrainStage};
 use strainmatch::synth::{MotionKind, MotionParams, generate};
 
-fn frames() -> (Topology, Vec<Frame>) {
-    let params = MotionParams { around: 100, rings: 251, frames: 24, noise: 0.0005, ..Default::default() };
+fn synthetic_frames(noise: f64) -> (Topology, Vec<Frame>) {
+    let params = MotionParams { around: 100, rings: 251, frames: 24, noise, ..Default::default() };
     let seq = generate(MotionKind::BendTwo, &params);
     let topo = Topology::new(seq.frames[0].len(), seq.faces.clone()).unwrap();
     let frames = seq
@@ -30,7 +31,7 @@ fn frames() -> (Topology, Vec<Frame>) {
 }
 
 fn bench(c: &mut Criterion) {
-    let (topo, frames) = frames();
+    let (topo, frames) = synthetic_frames(0.0005);
     let n = topo.triangle_count();
     assert_eq!(n, 50_000);
     let config = Config::default();
@@ -54,6 +55,22 @@ fn bench(c: &mut Criterion) {
     g.bench_function("strain_labels_segments", |b| {
         b.iter(|| {
             let mut s = stage.push(&frames[index as usize % frames.len()]);
+            s.index = index;
+            index += 1;
+            let l = labeler.push(s);
+            segmenter.push(&l).len()
+        })
+    });
+
+    // The same without vertex noise: no speck segments, the segmenter's bookkeeping is light.
+    let (topo, clean) = synthetic_frames(0.0);
+    let mut stage = StrainStage::new(&topo, &config.strain);
+    let mut labeler = Labeler::new(&topo, &config.labels).unwrap();
+    let mut segmenter = Segmenter::new(&topo, &config.segments);
+    let mut index = 0u64;
+    g.bench_function("strain_labels_segments_noiseless", |b| {
+        b.iter(|| {
+            let mut s = stage.push(&clean[index as usize % clean.len()]);
             s.index = index;
             index += 1;
             let l = labeler.push(s);

@@ -205,6 +205,10 @@ struct SegmentArgs {
     /// Write each key-frame graph as Graphviz DOT into this directory.
     #[arg(long, value_name = "DIR")]
     dot_dir: Option<PathBuf>,
+    /// Write every frame as a binary PLY with face colours (red deformed, pink segmented, grey noise, blue
+    /// rigid) into this directory (re-reads the recording after segmenting it).
+    #[arg(long, value_name = "DIR")]
+    ply_dir: Option<PathBuf>,
     /// A library (from `library build`): key frames get their codebook label, and match events follow.
     #[arg(long, short)]
     library: Option<PathBuf>,
@@ -369,8 +373,8 @@ fn cmd_segment(args: SegmentArgs) -> Result<()> {
     let config = args.config.load()?;
     let keep = Keep {
         strain: args.dump_strain.is_some(),
-        labels: args.dump_labels.is_some() || args.image.is_some(),
-        st: args.dump_st.is_some() || args.image.is_some(),
+        labels: args.dump_labels.is_some() || args.image.is_some() || args.ply_dir.is_some(),
+        st: args.dump_st.is_some() || args.image.is_some() || args.ply_dir.is_some(),
     };
     let post = match &args.library {
         Some(p) => Some(PostStage::with_codebook(Arc::new(Codebook::load(p)?), &config)?),
@@ -405,6 +409,9 @@ fn cmd_segment(args: SegmentArgs) -> Result<()> {
     if let Some(p) = &args.image {
         let img = render::space_time_image(&run.labels, &run.st, &run.segment_boxes(), 1200);
         img.write_png(p).with_context(|| format!("writing {}", p.display()))?;
+    }
+    if let Some(dir) = &args.ply_dir {
+        write_coloured_plys(&args.seq, dir, &config, &run)?;
     }
     if let Some(dir) = &args.dot_dir {
         fs::create_dir_all(dir)?;
@@ -498,6 +505,32 @@ fn cmd_synth(cmd: SynthCommand) -> Result<()> {
             Ok(())
         }
     }
+}
+
+/// Writes every processed frame of `seq` as `DIR/frame_NNNNN.ply`, faces coloured by their label and ST.
+fn write_coloured_plys(seq: &Path, dir: &Path, config: &Config, run: &strainmatch::batch::SequenceRun) -> Result<()> {
+    fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let mut source = ReplaySource::open(seq, &config.input, None)?;
+    let faces = run.topology.faces();
+    let mut colours = vec![[0u8; 3]; faces.len()];
+    while let Some(item) = source.next_item() {
+        let SourceItem::Frame(frame) = item else { continue };
+        let Ok(row) = run.frames.binary_search(&frame.index) else { continue };
+        for (t, c) in colours.iter_mut().enumerate() {
+            *c = render::category(run.labels[row][t], run.st[row][t]);
+        }
+        let path = dir.join(format!("frame_{:05}.ply", frame.index));
+        let mut w = BufWriter::new(fs::File::create(&path).with_context(|| format!("creating {}", path.display()))?);
+        strainmatch::io::write_ply(
+            &mut w,
+            &frame.positions,
+            faces,
+            Some(&colours),
+            strainmatch::io::PlyFormat::BinaryLittleEndian,
+        )?;
+        w.flush()?;
+    }
+    Ok(())
 }
 
 /// Writes frames as `DIR/0000.obj`, `DIR/0001.obj`, ...

@@ -1,6 +1,6 @@
-//! Checkpoint and resume through the real binary: `replay` and `watch` with `--state`, killed with
-//! SIGKILL at random points and restarted, give the same event log as an uninterrupted run — every event
-//! once, in order, with continuous sequence numbers.
+//! The live commands through the real binary: `watch` and `replay` of the same frames give the same
+//! events; and with `--state`, killed with SIGKILL at random points and restarted, they give the same event
+//! log as an uninterrupted run — every event once, in order, with continuous sequence numbers.
 
 use std::fs;
 use std::io::Write;
@@ -167,4 +167,27 @@ fn watch_killed_at_random_points_resumes_to_the_same_log() {
     terminate(&mut child);
     assert!(mid_stream >= 1, "no kill landed mid-stream ({kills} kills)");
     assert_eq!(log(&events), log(&reference), "after {kills} kills, {mid_stream} mid-stream");
+}
+
+#[test]
+fn watch_and_replay_of_the_same_directory_give_the_same_events() {
+    let d = dirs();
+    let dir = d.root.join("frames");
+    let n = 40;
+    write_frames(&dir, n, 16);
+    let w = dir.to_str().unwrap();
+    let replayed = d.root.join("replay.jsonl");
+    let watched = d.root.join("watch.jsonl");
+    let opts = ["--set", "events.frames=true"];
+    let mut args = vec!["replay", w, "--events", replayed.to_str().unwrap()];
+    args.extend(opts);
+    assert!(spawn(&args).wait().unwrap().success());
+    let mut args = vec!["watch", w, "--events", watched.to_str().unwrap()];
+    args.extend(opts);
+    let mut child = spawn_watch(&args);
+    wait_for_frames(&watched, n);
+    terminate(&mut child);
+    let (r, wl) = (log(&replayed), log(&watched));
+    assert!(r.len() > n, "the replay emitted {} events", r.len());
+    assert_eq!(wl, r, "watch and replay differ");
 }
