@@ -401,9 +401,13 @@ pub struct EventSettings {
 }
 
 /// The whole configuration. `Config::default()` equals `config/default.toml` (a test checks it).
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Config {
+    /// Named bundle of defaults applied before the file's and `--set` keys: `strainmatch` (the built-in
+    /// defaults) or `paper` (the metric exactly as DESIGN §2 specifies it, every §2.9 remedy off). See
+    /// [`Preset`].
+    pub preset: String,
     /// Frame input.
     pub input: InputSettings,
     /// Resampling.
@@ -430,6 +434,112 @@ pub struct Config {
     pub events: EventSettings,
 }
 
+impl Default for Config {
+    fn default() -> Self {
+        Self {
+            preset: Preset::Strainmatch.name().into(),
+            input: InputSettings::default(),
+            resample: ResampleSettings::default(),
+            strain: StrainSettings::default(),
+            labels: LabelSettings::default(),
+            segments: SegmentSettings::default(),
+            ged: GedSettings::default(),
+            codebook: CodebookSettings::default(),
+            alignment: AlignmentSettings::default(),
+            matching: MatchingSettings::default(),
+            watch: WatchSettings::default(),
+            checkpoint: CheckpointSettings::default(),
+            events: EventSettings::default(),
+        }
+    }
+}
+
+/// A named bundle of defaults (the top-level `preset` key).
+///
+/// Precedence, lowest first: the built-in defaults, the preset's keys, the config file's keys, the `--set`
+/// keys. So `--set preset=paper --set ged.normalize=size` is the paper's metric with size normalisation
+/// only. The preset itself is read from `--set preset=...` (the last one wins), else from the file.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Preset {
+    /// The built-in defaults (the remedies of DESIGN §2.9 that the evaluation in `docs/results.md` favoured).
+    Strainmatch,
+    /// The similarity metric exactly as DESIGN §2 specifies it, every remedy of §2.9 off:
+    /// `ged.normalize = "none"`, `ged.refine = "none"` (plain bipartite paths), `alignment.symbols =
+    /// "clusters"` (k-means labels), `alignment.normalize = "geometric"` (ρ = δAB/√(δAA·δBB)),
+    /// `codebook.mode = "library"` (one codebook, as for the paper's similarity matrix), `labels.smoothing
+    /// = 0`. DESIGN's own documented choices stay as they are (σ `running`, the noise floor, `max_lag`
+    /// 32, `relabel_cost` 1); their paper values are one key away each (`labels.sigma = "global"`,
+    /// `segments.min_triangles = 0`, `segments.min_frames = 1`, `segments.max_lag = "unlimited"`,
+    /// `ged.relabel_cost = 0`).
+    Paper,
+}
+
+impl Preset {
+    /// Every preset.
+    pub const ALL: [Preset; 2] = [Preset::Strainmatch, Preset::Paper];
+
+    /// The name used in the `preset` key.
+    pub fn name(self) -> &'static str {
+        match self {
+            Preset::Strainmatch => "strainmatch",
+            Preset::Paper => "paper",
+        }
+    }
+
+    /// The keys this preset sets, as `section.key = value` (applied over the built-in defaults).
+    pub fn keys(self) -> &'static [(&'static str, &'static str)] {
+        match self {
+            Preset::Strainmatch => &[],
+            Preset::Paper => &[
+                ("ged.normalize", "\"none\""),
+                ("ged.refine", "\"none\""),
+                ("alignment.symbols", "\"clusters\""),
+                ("alignment.normalize", "\"geometric\""),
+                ("codebook.mode", "\"library\""),
+                ("labels.smoothing", "0"),
+            ],
+        }
+    }
+}
+
+impl std::str::FromStr for Preset {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        Preset::ALL.into_iter().find(|p| p.name() == s.trim()).ok_or_else(|| {
+            format!("preset {s:?}: expected \"strainmatch\" (the defaults) or \"paper\" (DESIGN §2, no remedies)")
+        })
+    }
+}
+
+/// The preset named by the overrides (last `preset=` wins) or else by the file's table.
+fn chosen_preset(table: &toml::Table, overrides: &[String], origin: &str) -> Result<Preset, ConfigError> {
+    let from_set = overrides.iter().rev().find_map(|o| {
+        let (k, v) = o.split_once('=')?;
+        (k.trim() == "preset").then(|| v.trim().trim_matches('"').to_string())
+    });
+    let (name, origin) = match from_set {
+        Some(n) => (n, "--set".to_string()),
+        None => match table.get("preset") {
+            None => return Ok(Preset::Strainmatch),
+            Some(toml::Value::String(s)) => (s.clone(), origin.to_string()),
+            Some(other) => (other.to_string(), origin.to_string()),
+        },
+    };
+    name.parse().map_err(|reason| ConfigError::Parse { origin, reason })
+}
+
+/// Merges `over` into `base`, key by key inside tables (values of `over` win).
+fn merge_tables(base: &mut toml::Table, over: toml::Table) {
+    for (k, v) in over {
+        match (base.get_mut(&k), v) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => merge_tables(b, o),
+            (_, v) => {
+                base.insert(k, v);
+            }
+        }
+    }
+}
+
 impl Config {
     /// Reads `path` (if any), applies `overrides` (`key=value`, dotted keys) and validates.
     pub fn load(path: Option<&Path>, overrides: &[String]) -> Result<Config, ConfigError> {
@@ -444,9 +554,15 @@ impl Config {
 
     /// As [`Config::load`], from TOML text.
     pub fn from_toml_str(text: &str, origin: &str, overrides: &[String]) -> Result<Config, ConfigError> {
-        let mut table: toml::Table = text
+        let file: toml::Table = text
             .parse()
             .map_err(|e: toml::de::Error| ConfigError::Parse { origin: origin.into(), reason: e.to_string() })?;
+        let preset = chosen_preset(&file, overrides, origin)?;
+        let mut table = toml::Table::new();
+        for (key, value) in preset.keys() {
+            apply_override(&mut table, &format!("{key}={value}"))?;
+        }
+        merge_tables(&mut table, file);
         for o in overrides {
             apply_override(&mut table, o)?;
         }
@@ -466,6 +582,7 @@ impl Config {
                 p.push(msg.to_string());
             }
         };
+        check(self.preset.parse::<Preset>().is_ok(), "preset must be strainmatch or paper");
         check(self.input.fps > 0.0 && self.input.fps.is_finite(), "input.fps must be a positive number");
         check(self.resample.fps >= 0.0 && self.resample.fps.is_finite(), "resample.fps must be >= 0 (0 = off)");
         check(self.strain.cap > 0.0, "strain.cap must be > 0");

@@ -12,6 +12,7 @@ pub mod batch;
 pub mod codebook;
 pub mod config;
 pub mod demo;
+pub mod eval;
 pub mod events;
 pub mod graph;
 pub mod io;

@@ -6,6 +6,8 @@ use std::fs;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
+mod eval_cmd;
+
 use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -75,6 +77,8 @@ enum Command {
     /// Write synthetic or captured deforming meshes as a directory of frames.
     #[command(subcommand)]
     Synth(SynthCommand),
+    /// Retrieval quality over ROOT/CLASS/SEQUENCE: NN accuracy, mAP, within/between-class similarity.
+    Eval(eval_cmd::EvalArgs),
 }
 
 #[derive(Args)]
@@ -798,6 +802,7 @@ fn main() {
         Command::Watch(a) => cmd_watch(a),
         Command::Replay(a) => cmd_replay(a),
         Command::Synth(c) => cmd_synth(c),
+        Command::Eval(a) => eval_cmd::run(a),
     };
     if let Err(e) = result {
         if is_broken_pipe(&e) {

@@ -1,0 +1,63 @@
+//! The `eval ROOT` command: retrieval quality of the similarity metric over ROOT/CLASS/SEQUENCE
+//! ([`strainmatch::eval`]), written as text (stdout or `--text`), JSON (`--json`) and a heat map ordered by
+//! class with class boundaries (`--heatmap`). Argument parsing and file output only; the library computes.
+
+use std::fs;
+use std::io::Write;
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+use clap::Args;
+
+use strainmatch::eval::{EvalOptions, evaluate};
+use strainmatch::render;
+
+/// Arguments of `strainmatch eval`.
+#[derive(Args)]
+pub struct EvalArgs {
+    /// A folder holding one folder per class, each holding sequences (directories of frames or .pc2 files).
+    root: PathBuf,
+    /// Write the whole report (matrix, per class, per sequence, the configuration) as JSON.
+    #[arg(long, value_name = "F.json")]
+    json: Option<PathBuf>,
+    /// Write the similarity matrix as a heat map PNG, ordered by class, with class boundaries.
+    #[arg(long, value_name = "F.png")]
+    heatmap: Option<PathBuf>,
+    /// Write the text report here instead of stdout.
+    #[arg(long, value_name = "F.txt")]
+    text: Option<PathBuf>,
+    /// Also score retrieval at each stage (graph size, raw GED embedding, PCA, k-means labels, alignment),
+    /// to show which stage loses the information (library mode; a second GED embedding).
+    #[arg(long)]
+    stages: bool,
+    /// Comma-separated classes whose queries get a score of their own (e.g. walk,run,dash,bow).
+    #[arg(long, value_delimiter = ',')]
+    focus: Vec<String>,
+    /// TOML configuration file.
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// Override one key, e.g. --set preset=paper (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
+}
+
+/// Runs `strainmatch eval`.
+pub fn run(args: EvalArgs) -> Result<()> {
+    let config = strainmatch::config::Config::load(args.config.as_deref(), &args.set)?;
+    let options = EvalOptions { stages: args.stages, focus: args.focus.clone() };
+    let report = evaluate(&args.root, &config, &options, &|_, _| {})?;
+    let text = report.to_text();
+    match &args.text {
+        Some(p) => fs::write(p, &text).with_context(|| format!("writing {}", p.display()))?,
+        None => std::io::stdout().lock().write_all(text.as_bytes())?,
+    }
+    if let Some(p) = &args.json {
+        fs::write(p, serde_json::to_string_pretty(&report)?).with_context(|| format!("writing {}", p.display()))?;
+    }
+    if let Some(p) = &args.heatmap {
+        render::heat_map(&report.labels(), &report.rho, Some(&report.groups()))
+            .write_png(p)
+            .with_context(|| format!("writing {}", p.display()))?;
+    }
+    Ok(())
+}
