@@ -17,11 +17,14 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::align::similarity::similarity_matrix;
 use crate::align::{Normalisation, Scoring, Symbol};
-use crate::batch::{self, BatchError, SequenceRun};
+use crate::batch::{self, BatchError, Keep, SequenceRun};
 use crate::codebook::Codebook;
 use crate::config::Config;
 use crate::graph::KeyFrameGraph;
@@ -364,15 +367,36 @@ fn mean_vector<'a>(rows: impl Iterator<Item = &'a [f64]>) -> Option<Vec<f64>> {
     sum.map(|s| s.into_iter().map(|x| x / n as f64).collect())
 }
 
-/// Retrieval by each stage's information, each sequence reduced to the mean of its key frames' vectors
-/// (order-free, so that only the stage's content is judged): graph size (nodes, edges), raw GED
-/// embedding, PCA projection, k-means label histogram.
+/// Retrieval by each stage's information, each sequence reduced to an order-free mean (so that only the
+/// stage's content is judged): per-triangle strain and deformed share over the frames (before any graph),
+/// then over key frames: graph size (nodes, edges), raw GED embedding, PCA projection, k-means label
+/// histogram.
 fn stage_scores(
     runs: &[SequenceRun],
     codebook: &Codebook,
     config: &Config,
     classes: &[usize],
 ) -> Result<Vec<StageScore>, EvalError> {
+    // Per-triangle means over the frames: comparable only between sequences of one mesh, so a pair of
+    // different meshes is never retrieved at these stages.
+    let per_triangle = |rows: &dyn Fn(&SequenceRun) -> Vec<Vec<f64>>| -> Vec<Vec<f64>> {
+        let descriptors: Vec<(usize, Option<Vec<f64>>)> = runs
+            .iter()
+            .map(|r| (r.topology.triangle_count(), mean_vector(rows(r).iter().map(Vec::as_slice))))
+            .collect();
+        let mut m = negative_distances(&descriptors.iter().map(|d| d.1.clone()).collect::<Vec<_>>());
+        for (i, row) in m.iter_mut().enumerate() {
+            for (j, v) in row.iter_mut().enumerate() {
+                if descriptors[i].0 != descriptors[j].0 {
+                    *v = f64::NEG_INFINITY;
+                }
+            }
+        }
+        m
+    };
+    let strain = per_triangle(&|r| r.strain.clone());
+    let labels =
+        per_triangle(&|r| r.labels.iter().map(|l| l.iter().map(|&b| f64::from(u8::from(b))).collect()).collect());
     let graphs: Vec<Vec<&KeyFrameGraph>> =
         runs.iter().map(|r| r.key_frames().into_iter().map(|k| &k.graph).collect()).collect();
     let size: Vec<Option<Vec<f64>>> = graphs
@@ -408,15 +432,30 @@ fn stage_scores(
             mean_vector(rows.iter().map(Vec::as_slice))
         })
         .collect();
-    Ok([
-        ("graph size (mean nodes, edges)", size),
-        ("raw GED embedding (mean)", raw),
-        ("PCA projection (mean)", pca),
-        ("k-means labels (histogram)", histogram),
-    ]
-    .into_iter()
-    .map(|(stage, d)| StageScore { stage: stage.into(), retrieval: Retrieval::of(&negative_distances(&d), classes) })
-    .collect())
+    let mut out = vec![
+        StageScore {
+            stage: "strain (mean per triangle, same mesh only)".into(),
+            retrieval: Retrieval::of(&strain, classes),
+        },
+        StageScore {
+            stage: "labels (deformed share per triangle, same mesh only)".into(),
+            retrieval: Retrieval::of(&labels, classes),
+        },
+    ];
+    out.extend(
+        [
+            ("graph size (mean nodes, edges)", size),
+            ("raw GED embedding (mean)", raw),
+            ("PCA projection (mean)", pca),
+            ("k-means labels (histogram)", histogram),
+        ]
+        .into_iter()
+        .map(|(stage, d)| StageScore {
+            stage: stage.into(),
+            retrieval: Retrieval::of(&negative_distances(&d), classes),
+        }),
+    );
+    Ok(out)
 }
 
 /// The library-mode matrix over an already trained codebook (what `batch::similarity` computes).
@@ -501,7 +540,21 @@ pub fn evaluate(
         }
     }
     let paths: Vec<PathBuf> = found.iter().map(|s| s.path.clone()).collect();
-    let runs = batch::segment_all(&paths, config, progress)?;
+    let runs = if options.stages {
+        // Keep strain and labels for the per-triangle stages; the events are the same either way.
+        let keep = Keep { strain: true, labels: true, st: false };
+        let done = AtomicUsize::new(0);
+        paths
+            .par_iter()
+            .map(|p| {
+                let run = batch::segment_sequence(p, config, keep, &mut |_, _| {});
+                progress(done.fetch_add(1, Ordering::Relaxed) + 1, paths.len());
+                run
+            })
+            .collect::<Result<Vec<_>, _>>()?
+    } else {
+        batch::segment_all(&paths, config, progress)?
+    };
     let mut timings = Timings { segment: start.elapsed().as_secs_f64(), ..Timings::default() };
     let names: Vec<String> = runs.iter().map(|r| r.name.clone()).collect();
     let (rho, stages) = if config.codebook.mode == "pairwise" {

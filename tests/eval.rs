@@ -81,9 +81,9 @@ fn synthetic_classes_are_retrieved_and_the_report_is_consistent() {
         assert!(r.retrieval.within > r.retrieval.between, "{preset}");
         let f = r.focus.as_ref().unwrap();
         assert_eq!((f.queries, f.nn_accuracy), (2, 1.0));
-        // Stage diagnostics: four stages and the alignment, the last equal to the headline.
-        assert_eq!(r.stages.len(), 5);
-        assert_eq!(r.stages[4].retrieval, r.retrieval);
+        // Stage diagnostics: six stages and the alignment, the last equal to the headline.
+        assert_eq!(r.stages.len(), 7);
+        assert_eq!(r.stages[6].retrieval, r.retrieval);
         assert!(r.to_text().lines().nth(2).unwrap().starts_with("1.000 |"), "{}", r.to_text());
         let json = serde_json::to_value(&r).unwrap();
         assert_eq!(json["config"]["preset"], preset);
