@@ -75,15 +75,15 @@ evaluate() {
   local name=$1
   shift
   local t0=$SECONDS
-  "$BIN" eval "$EVAL_DATA" "$@" \
+  "$BIN" eval "$EVAL_DATA" "$@" --focus walk,run,dash,bow \
     --text "$EVAL_OUT/$name.txt" --json "$EVAL_OUT/$name.json" --heatmap "$EVAL_OUT/$name.png" >/dev/null
   echo "ci-eval: $name in $((SECONDS - t0)) s: $(head -n 3 "$EVAL_OUT/$name.txt" | tail -n 1)" >&2
 }
 
 prepare
 mkdir -p "$EVAL_OUT"
-evaluate default
-evaluate paper --set preset=paper
+evaluate default --stages
+evaluate paper --stages --set preset=paper
 if [ -n "${EXTRA_SETTINGS:-}" ]; then
   while IFS='|' read -r name sets; do
     [ -z "$name" ] && continue

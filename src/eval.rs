@@ -681,9 +681,13 @@ impl EvalReport {
         out
     }
 
-    /// Sequence names in matrix order, each prefixed by its class (for the heat map).
+    /// Sequence names in matrix order, prefixed by their class unless the name already contains it (for
+    /// the heat map).
     pub fn labels(&self) -> Vec<String> {
-        self.sequences.iter().map(|s| format!("{}/{}", s.class, s.name)).collect()
+        self.sequences
+            .iter()
+            .map(|s| if s.name.contains(&s.class) { s.name.clone() } else { format!("{}/{}", s.class, s.name) })
+            .collect()
     }
 
     /// The class of each sequence, in matrix order (the heat map's groups).
