@@ -230,7 +230,7 @@ pub struct LabelSettings {
 
 impl Default for LabelSettings {
     fn default() -> Self {
-        Self { sigma: SigmaPolicy::Running, sigma_scale: 2.0, tau: 0.5, min_sigma: 1e-4, smoothing: 0 }
+        Self { sigma: SigmaPolicy::Running, sigma_scale: 2.0, tau: 0.5, min_sigma: 1e-4, smoothing: 4 }
     }
 }
 
@@ -286,7 +286,7 @@ impl Default for GedSettings {
             method: "auto".into(),
             exact_max_nodes: 8,
             relabel_cost: 1.0,
-            normalize: "none".into(),
+            normalize: "size".into(),
             refine: "none".into(),
         }
     }
@@ -461,7 +461,8 @@ impl Default for Config {
 /// only. The preset itself is read from `--set preset=...` (the last one wins), else from the file.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Preset {
-    /// The built-in defaults (the remedies of DESIGN §2.9 that the evaluation in `docs/results.md` favoured).
+    /// The built-in defaults: the paper's metric with the two remedies of DESIGN §2.9 that the evaluation in
+    /// `docs/results.md` favoured, `labels.smoothing = 4` and `ged.normalize = "size"`.
     Strainmatch,
     /// The similarity metric exactly as DESIGN §2 specifies it, every remedy of §2.9 off:
     /// `ged.normalize = "none"`, `ged.refine = "none"` (plain bipartite paths), `alignment.symbols =
