@@ -267,6 +267,9 @@ pub struct StageScore {
     pub stage: String,
     /// The scores.
     pub retrieval: Retrieval,
+    /// The scores of the `EvalOptions::focus` queries.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub focus: Option<FocusScore>,
 }
 
 /// Wall-clock seconds per phase.
@@ -367,16 +370,14 @@ fn mean_vector<'a>(rows: impl Iterator<Item = &'a [f64]>) -> Option<Vec<f64>> {
     sum.map(|s| s.into_iter().map(|x| x / n as f64).collect())
 }
 
+/// A stage's name and its sequence × sequence similarity matrix.
+type StageMatrix = (String, Vec<Vec<f64>>);
+
 /// Retrieval by each stage's information, each sequence reduced to an order-free mean (so that only the
 /// stage's content is judged): per-triangle strain and deformed share over the frames (before any graph),
 /// then over key frames: graph size (nodes, edges), raw GED embedding, PCA projection, k-means label
 /// histogram.
-fn stage_scores(
-    runs: &[SequenceRun],
-    codebook: &Codebook,
-    config: &Config,
-    classes: &[usize],
-) -> Result<Vec<StageScore>, EvalError> {
+fn stage_matrices(runs: &[SequenceRun], codebook: &Codebook, config: &Config) -> Result<Vec<StageMatrix>, EvalError> {
     // Per-triangle means over the frames: comparable only between sequences of one mesh, so a pair of
     // different meshes is never retrieved at these stages.
     let per_triangle = |rows: &dyn Fn(&SequenceRun) -> Vec<Vec<f64>>| -> Vec<Vec<f64>> {
@@ -433,14 +434,8 @@ fn stage_scores(
         })
         .collect();
     let mut out = vec![
-        StageScore {
-            stage: "strain (mean per triangle, same mesh only)".into(),
-            retrieval: Retrieval::of(&strain, classes),
-        },
-        StageScore {
-            stage: "labels (deformed share per triangle, same mesh only)".into(),
-            retrieval: Retrieval::of(&labels, classes),
-        },
+        ("strain (mean per triangle, same mesh only)".to_string(), strain),
+        ("labels (deformed share per triangle, same mesh only)".to_string(), labels),
     ];
     out.extend(
         [
@@ -450,10 +445,7 @@ fn stage_scores(
             ("k-means labels (histogram)", histogram),
         ]
         .into_iter()
-        .map(|(stage, d)| StageScore {
-            stage: stage.into(),
-            retrieval: Retrieval::of(&negative_distances(&d), classes),
-        }),
+        .map(|(stage, d)| (stage.to_string(), negative_distances(&d))),
     );
     Ok(out)
 }
@@ -572,9 +564,15 @@ pub fn evaluate(
         let t = Instant::now();
         let mut stages = Vec::new();
         if options.stages {
-            let (_, class_of, ..) = score(&class_names, &rho, &[]);
-            stages = stage_scores(&runs, &codebook, config, &class_of)?;
-            stages.push(StageScore { stage: "alignment (ρ)".into(), retrieval: Retrieval::of(&rho, &class_of) });
+            let mut matrices = stage_matrices(&runs, &codebook, config)?;
+            matrices.push(("alignment (ρ)".to_string(), rho.clone()));
+            stages = matrices
+                .into_iter()
+                .map(|(stage, m)| {
+                    let (_, _, retrieval, _, focus) = score(&class_names, &m, &options.focus);
+                    StageScore { stage, retrieval, focus }
+                })
+                .collect();
         }
         timings.stages = t.elapsed().as_secs_f64();
         (rho, stages)
@@ -662,9 +660,14 @@ impl EvalReport {
             );
         }
         if !self.stages.is_empty() {
-            out += "\nstage | NN accuracy | mAP\n";
+            out += "\nstage | NN accuracy | mAP | focus NN accuracy | focus mAP\n";
             for s in &self.stages {
-                out += &format!("{} | {:.3} | {:.3}\n", s.stage, s.retrieval.nn_accuracy, s.retrieval.map);
+                let (fa, fm) = s
+                    .focus
+                    .as_ref()
+                    .map_or(("-".into(), "-".into()), |f| (format!("{:.3}", f.nn_accuracy), format!("{:.3}", f.map)));
+                out +=
+                    &format!("{} | {:.3} | {:.3} | {fa} | {fm}\n", s.stage, s.retrieval.nn_accuracy, s.retrieval.map);
             }
         }
         out += "\nsequence | class | frames | key frames | mean nodes | nearest | AP\n";
