@@ -513,7 +513,7 @@ pub fn score(
 }
 
 /// Evaluates retrieval over ROOT (see the module doc) with `config` (`codebook.mode` chooses library or
-/// pairwise similarity). `progress(what, done, total)` reports the segmentation.
+/// pairwise similarity). `progress(done, total)` reports the segmentation, one call per sequence.
 pub fn evaluate(
     root: &Path,
     config: &Config,
