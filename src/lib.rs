@@ -13,6 +13,7 @@ pub mod checkpoint;
 pub mod codebook;
 pub mod config;
 pub mod demo;
+pub mod eval;
 pub mod events;
 pub mod graph;
 pub mod io;
