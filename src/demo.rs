@@ -39,7 +39,12 @@ pub fn class_of(name: &str) -> &str {
 /// The demo's library: three motions of distinct structure on the same cylinder (one band, two bands, a
 /// twisting end), four variants each.
 pub fn library_motions() -> Vec<DemoMotion> {
-    let base = MotionParams { shape: Some(Shape::Cylinder), ..MotionParams::default() };
+    let base = MotionParams {
+        shape: Some(Shape::Cylinder),
+        around: DEMO_AROUND,
+        rings: DEMO_RINGS,
+        ..MotionParams::default()
+    };
     let variants = [
         ("normal", MotionParams { ..base.clone() }),
         ("slow", MotionParams { frames: 56, ..base.clone() }),
@@ -58,7 +63,15 @@ pub fn library_motions() -> Vec<DemoMotion> {
 /// The live sequence: two cycles of the first motion, then two of the second, on the same mesh.
 /// Returns the sequence and the frame at which the motion changes.
 pub fn live_sequence(first: MotionKind, second: MotionKind) -> (SynthSequence, u64) {
-    let p = MotionParams { shape: Some(Shape::Cylinder), frames: 70, speed: 2.0, seed: 99, ..MotionParams::default() };
+    let p = MotionParams {
+        shape: Some(Shape::Cylinder),
+        around: DEMO_AROUND,
+        rings: DEMO_RINGS,
+        frames: 70,
+        speed: 2.0,
+        seed: 99,
+        ..MotionParams::default()
+    };
     let seq = concatenate(&[(first, p.clone()), (second, p.clone())]).expect("both motions share the cylinder mesh");
     (seq, p.frames as u64 - 1)
 }
@@ -156,3 +169,9 @@ pub fn run_demo(config: &Config, on_event: &mut dyn FnMut(&Event)) -> Result<Dem
         live_classes: (first.name().to_string(), second.name().to_string()),
     })
 }
+
+/// Resolution of the demo's cylinders: fine enough that the default strain smoothing (a few 1-ring rounds)
+/// stays narrow next to the bent bands.
+const DEMO_AROUND: usize = 32;
+/// Rings along the demo's cylinders.
+const DEMO_RINGS: usize = 65;

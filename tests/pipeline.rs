@@ -103,7 +103,6 @@ fn rigid_motion_has_no_segments() {
 fn running_sigma_at_frame_p_equals_global_sigma_over_frames_up_to_p() {
     let seq = generate(MotionKind::Twist, &MotionParams { frames: 12, ..Default::default() });
     let topo = topology(&seq);
-    let settings = LabelSettings::default();
     let mut strain = StrainStage::new(&topo, &StrainSettings::default());
     let strains: Vec<_> = inputs(&seq)
         .into_iter()
@@ -112,23 +111,39 @@ fn running_sigma_at_frame_p_equals_global_sigma_over_frames_up_to_p() {
             _ => unreachable!(),
         })
         .collect();
-    let mut running = Labeler::new(&topo, &settings).unwrap();
-    for p in 0..strains.len() {
-        let got = running.push(strains[p].clone()).sigma;
-        let mut global = StrainSum::default();
-        for s in &strains[..=p] {
-            global.add_frame(&s.strain);
+    // Without smoothing (the paper) and with it: σ is taken over the strain the labels see.
+    for smoothing in [0, 4] {
+        let settings = LabelSettings { smoothing, ..LabelSettings::default() };
+        let mut prep = Labeler::with_global_mean(&topo, &settings, 0.0);
+        let prepared: Vec<Vec<f64>> = strains
+            .iter()
+            .map(|s| {
+                let mut v = s.strain.clone();
+                prep.prepare(&mut v);
+                v
+            })
+            .collect();
+        let mut running = Labeler::new(&topo, &settings).unwrap();
+        for p in 0..strains.len() {
+            let got = running.push(strains[p].clone()).sigma;
+            let mut global = StrainSum::default();
+            for s in &prepared[..=p] {
+                global.add_frame(s);
+            }
+            let want = sigma_from_mean(global.mean(), &settings);
+            let batch = Labeler::with_global_mean(
+                &topo,
+                &LabelSettings { sigma: SigmaPolicy::Global, ..settings.clone() },
+                global.mean(),
+            )
+            .push(strains[p].clone())
+            .sigma;
+            assert!(
+                (got - want).abs() <= 1e-12 * want,
+                "smoothing {smoothing}, frame {p}: running {got} vs global {want}"
+            );
+            assert_eq!(batch, want);
         }
-        let want = sigma_from_mean(global.mean(), &settings);
-        let batch = Labeler::with_global_mean(
-            &topo,
-            &LabelSettings { sigma: SigmaPolicy::Global, ..settings.clone() },
-            global.mean(),
-        )
-        .push(strains[p].clone())
-        .sigma;
-        assert!((got - want).abs() <= 1e-12 * want, "frame {p}: running {got} vs global {want}");
-        assert_eq!(batch, want);
     }
 }
 
@@ -144,7 +159,8 @@ fn window_and_fixed_sigma() {
             _ => unreachable!(),
         })
         .collect();
-    let w = LabelSettings { sigma: SigmaPolicy::Window(3), ..Default::default() };
+    // Unsmoothed, so that the oracle can use the raw strain.
+    let w = LabelSettings { sigma: SigmaPolicy::Window(3), smoothing: 0, ..Default::default() };
     let mut l = Labeler::new(&topo, &w).unwrap();
     for p in 0..strains.len() {
         let got = l.push(strains[p].clone()).sigma;
@@ -154,7 +170,7 @@ fn window_and_fixed_sigma() {
         }
         assert!((got - sigma_from_mean(sum.mean(), &w)).abs() <= 1e-12 * got.max(1e-300), "frame {p}");
     }
-    let f = LabelSettings { sigma: SigmaPolicy::Fixed(0.25), ..Default::default() };
+    let f = LabelSettings { sigma: SigmaPolicy::Fixed(0.25), smoothing: 0, ..Default::default() };
     let mut l = Labeler::new(&topo, &f).unwrap();
     let out = l.push(strains[3].clone());
     assert_eq!(out.sigma, 0.25);
