@@ -22,7 +22,9 @@ use crate::io::ReadError;
 use crate::labels::{Labeler, StrainSum};
 use crate::math::Vec3;
 use crate::mesh::{Frame, Topology, TopologyError};
-use crate::pipeline::{FrontOutput, FrontStage, Input, Observed, Pipeline, PipelineError, PostStage};
+use crate::pipeline::{
+    FrontOutput, FrontStage, Input, Observed, Pipeline, PipelineError, PostStage, inputs_from_positions,
+};
 use crate::render::SegmentBox;
 use crate::segment::Segment;
 use crate::sources::replay::ReplaySource;
@@ -280,18 +282,7 @@ pub fn segment_frames(
     let vertex_count = frames.first().map_or(0, Vec::len);
     let topology = Topology::new(vertex_count, faces.to_vec())
         .map_err(|error| BatchError::Topology { path: name.to_string(), error })?;
-    let fps = config.input.fps;
-    let inputs = move || {
-        frames.iter().enumerate().map(move |(i, p)| {
-            Input::Frame(Frame {
-                index: i as u64,
-                time: i as f64 / fps,
-                positions: p.clone(),
-                faces: None,
-                origin: format!("{name}#{i}"),
-            })
-        })
-    };
+    let inputs = || inputs_from_positions(name, frames, config.input.fps);
     let pipeline = batch_pipeline(&topology, config, || Ok(Box::new(inputs().collect::<Vec<_>>().into_iter())))?;
     Ok(run_pipeline(name.to_string(), topology, pipeline, inputs(), keep, &mut |_| {}))
 }

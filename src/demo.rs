@@ -11,8 +11,8 @@ use crate::batch::{BatchError, Keep, SequenceRun, SimilarityReport, build_codebo
 use crate::codebook::Codebook;
 use crate::config::Config;
 use crate::events::Event;
-use crate::mesh::{Frame, Topology};
-use crate::pipeline::{Input, Pipeline, PostStage, run_threaded};
+use crate::mesh::Topology;
+use crate::pipeline::{Pipeline, PostStage, inputs_from_positions, run_threaded};
 use crate::synth::{MotionKind, MotionParams, Shape, SynthSequence, concatenate, generate};
 
 /// Settings the demo applies before the user's `--set` overrides: a short live window, so that the view
@@ -141,16 +141,7 @@ pub fn run_demo(config: &Config, on_event: &mut dyn FnMut(&Event)) -> Result<Dem
         .map_err(|error| BatchError::Topology { path: "demo live sequence".into(), error })?;
     let mut pipeline = Pipeline::new(&topology, config)?;
     pipeline.set_post(PostStage::with_codebook(codebook.clone(), config)?);
-    let fps = config.input.fps;
-    let inputs = live.frames.iter().enumerate().map(|(i, p)| {
-        Input::Frame(Frame {
-            index: i as u64,
-            time: i as f64 / fps,
-            positions: p.clone(),
-            faces: None,
-            origin: format!("live#{i}"),
-        })
-    });
+    let inputs = inputs_from_positions("live", &live.frames, config.input.fps);
     let mut live_events = Vec::new();
     run_threaded(pipeline, inputs.collect::<Vec<_>>(), 8, |e| {
         on_event(&e);

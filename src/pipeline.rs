@@ -20,6 +20,7 @@ use crate::events::{Event, MatchEntry};
 use crate::io::ReadError;
 use crate::io::resample::Resampler;
 use crate::labels::{LabelError, LabelFrame, Labeler};
+use crate::math::Vec3;
 use crate::mesh::{Frame, FrameError, Topology};
 use crate::segment::Segmenter;
 use crate::sources::{SourceError, SourceItem};
@@ -81,6 +82,24 @@ fn read_error_origin(e: &ReadError) -> String {
         }
         ReadError::DuplicateNumber { second, .. } => second.clone(),
     }
+}
+
+/// In-memory frames as inputs (synthetic motions, tests, examples): frame `i` at time `i / fps`, named
+/// `name#i`, without faces (the topology is given to the pipeline directly).
+pub fn inputs_from_positions<'a>(
+    name: &'a str,
+    frames: impl IntoIterator<Item = &'a Vec<Vec3>> + 'a,
+    fps: f64,
+) -> impl Iterator<Item = Input> + 'a {
+    frames.into_iter().enumerate().map(move |(i, p)| {
+        Input::Frame(Frame {
+            index: i as u64,
+            time: i as f64 / fps,
+            positions: p.clone(),
+            faces: None,
+            origin: format!("{name}#{i}"),
+        })
+    })
 }
 
 /// Why the pipeline cannot start.
