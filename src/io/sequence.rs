@@ -44,15 +44,7 @@ pub fn list_frame_files(dir: &Path) -> Result<Vec<(u64, PathBuf)>, ReadError> {
             files.push((n, path));
         }
     }
-    // Sort by number, then name, so the duplicate error is deterministic.
-    files.sort();
-    if let Some(w) = files.windows(2).find(|w| w[0].0 == w[1].0) {
-        return Err(ReadError::DuplicateNumber {
-            number: w[0].0,
-            first: w[0].1.display().to_string(),
-            second: w[1].1.display().to_string(),
-        });
-    }
+    sort_checked(&mut files)?;
     Ok(files)
 }
 
@@ -72,6 +64,20 @@ pub fn read_frame_file(path: &Path, index: u64, time: f64) -> Result<Frame, Read
         faces: if mesh.faces.is_empty() { None } else { Some(Arc::new(mesh.faces)) },
         origin: path.display().to_string(),
     })
+}
+
+/// Sorts numbered files by number, then name (so that the error is deterministic), and fails on the
+/// first number carried by two files.
+pub(crate) fn sort_checked(files: &mut [(u64, PathBuf)]) -> Result<(), ReadError> {
+    files.sort();
+    match files.windows(2).find(|w| w[0].0 == w[1].0) {
+        Some(w) => Err(ReadError::DuplicateNumber {
+            number: w[0].0,
+            first: w[0].1.display().to_string(),
+            second: w[1].1.display().to_string(),
+        }),
+        None => Ok(()),
+    }
 }
 
 #[cfg(test)]

@@ -60,14 +60,7 @@ impl ReplaySource {
                     std::fs::read_to_string(note).is_ok_and(|t| t.starts_with(super::watch::LATE_PREFIX))
                 };
                 files.extend(list_frame_files(&rejected)?.into_iter().filter(|(_, p)| !late(p)));
-                files.sort();
-                if let Some(w) = files.windows(2).find(|w| w[0].0 == w[1].0) {
-                    return Err(ReadError::DuplicateNumber {
-                        number: w[0].0,
-                        first: w[0].1.display().to_string(),
-                        second: w[1].1.display().to_string(),
-                    });
-                }
+                crate::io::sequence::sort_checked(&mut files)?;
             }
             if files.is_empty() {
                 return Err(ReadError::Content {
