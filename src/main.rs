@@ -919,8 +919,17 @@ fn run_live(
     Ok(())
 }
 
+/// Live commands cannot take the whole-sequence σ: say so before watching or reading anything.
+fn check_live_config(config: &Config) -> Result<()> {
+    if config.labels.sigma == strainmatch::config::SigmaPolicy::Global {
+        return Err(strainmatch::labels::LabelError::GlobalNeedsSequence.into());
+    }
+    Ok(())
+}
+
 fn cmd_watch(args: LiveArgs) -> Result<()> {
     let config = args.config.load()?;
+    check_live_config(&config)?;
     let shutdown = shutdown_flag()?;
     let Some(start) = live_start(&args.live)? else { return Ok(()) };
     let source = WatchSource::start(&args.dir, &config.input, &config.watch, shutdown.clone(), start.resume_after)?;
@@ -930,6 +939,7 @@ fn cmd_watch(args: LiveArgs) -> Result<()> {
 
 fn cmd_replay(args: ReplayArgs) -> Result<()> {
     let config = args.config.load()?;
+    check_live_config(&config)?;
     let shutdown = shutdown_flag()?;
     let Some(start) = live_start(&args.live)? else { return Ok(()) };
     let mut source = ReplaySource::open(&args.seq, &config.input, start.resume_after)?;
