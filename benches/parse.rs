@@ -71,7 +71,7 @@ fn benches(c: &mut Criterion) {
     }
     let frames = vec![positions.clone(); 4];
     let mut pc2 = Vec::new();
-    write_pc2(&mut pc2, 0.0, 30.0, &frames).unwrap();
+    write_pc2(&mut pc2, 0.0, 1.0, &frames).unwrap();
     g.throughput(Throughput::Bytes(pc2.len() as u64));
     g.bench_function("pc2-4-frames", |b| b.iter(|| parse_pc2(black_box(&pc2), "bench").unwrap().1.len()));
     g.finish();

@@ -34,7 +34,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let path = std::path::PathBuf::from(args.get(1).ok_or("--pc2 PATH FRAMES")?);
         let n: u64 = args.get(2).map(|s| s.parse()).transpose()?.unwrap_or(100_000);
         let header =
-            Pc2Header { points: cycle.frames[0].len() as u32, start: 0.0, sample_rate: 30.0, samples: n as u32 };
+            Pc2Header { points: cycle.frames[0].len() as u32, start: 0.0, sample_rate: 1.0, samples: n as u32 };
         let mut w = std::io::BufWriter::new(std::fs::File::create(&path)?);
         w.write_all(&header.to_bytes())?;
         for f in frames_of(n) {

@@ -458,7 +458,7 @@ fn cmd_synth(cmd: SynthCommand) -> Result<()> {
             Ok(())
         }
         SynthCommand::Skin(a) => {
-            a.config.load()?;
+            let config = a.config.load()?;
             let bvh = strainmatch::motion::bvh::read_bvh(&a.bvh)?;
             let mesh = match &a.mesh {
                 Some(p) => {
@@ -477,9 +477,13 @@ fn cmd_synth(cmd: SynthCommand) -> Result<()> {
                     strainmatch::io::write_obj(&mut w, &seq.frames[0], &seq.faces)?;
                     w.flush()?;
                     let mut w = BufWriter::new(fs::File::create(a.out.join(format!("{name}.pc2")))?);
-                    let rate = if seq.frame_time > 0.0 { (1.0 / seq.frame_time) as f32 } else { 30.0 };
-                    strainmatch::io::pc2::write_pc2(&mut w, 0.0, rate, &seq.frames)?;
+                    // One sample every `every` frames of the capture, which runs at 1 / frame_time fps.
+                    strainmatch::io::pc2::write_pc2(&mut w, 0.0, a.every as f32, &seq.frames)?;
                     w.flush()?;
+                    let fps = if bvh.frame_time > 0.0 { 1.0 / bvh.frame_time } else { 30.0 };
+                    if (fps - config.input.fps).abs() > 1e-6 * fps {
+                        eprintln!("note: the capture runs at {fps} fps; read the cache with --set input.fps={fps}");
+                    }
                 }
                 other => bail!("--format {other:?}: expected obj or pc2"),
             }

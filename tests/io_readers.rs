@@ -83,7 +83,8 @@ fn replay_of_a_pc2_with_its_mesh_uses_the_header_times() {
     while let Some(item) = src.next_item() {
         let SourceItem::Frame(f) = item else { panic!("{item:?}") };
         assert_eq!(f.index, k);
-        assert_eq!(f.time, want.pc2_start + k as f64 / want.pc2_rate);
+        // Start frame and frames per sample, at input.fps frames per second.
+        assert_eq!(f.time, (want.pc2_start + k as f64 * want.pc2_rate) / InputSettings::default().fps);
         assert_eq!(f.positions, want.pc2_frames[k as usize]);
         assert_eq!(f.faces.as_deref(), Some(&want.faces));
         assert!(f.origin.ends_with(&format!("anim.pc2#{k}")), "{}", f.origin);
@@ -246,11 +247,17 @@ fn the_same_mesh_in_every_format_reads_back_to_identical_frames() {
         write_ply(w, &mesh.positions, &mesh.faces, Some(&colours), PlyFormat::BinaryLittleEndian).unwrap()
     });
     write("m_be.ply", &|w| write_ply(w, &mesh.positions, &mesh.faces, None, PlyFormat::BinaryBigEndian).unwrap());
-    write("m.pc2", &|w| write_pc2(w, 0.0, 30.0, std::slice::from_ref(&mesh.positions)).unwrap());
+    write("m.pc2", &|w| write_pc2(w, 0.0, 1.0, std::slice::from_ref(&mesh.positions)).unwrap());
     for name in ["m.obj", "m_ascii.ply", "m_le.ply", "m_be.ply"] {
         assert_eq!(read_mesh_file(&dir.path().join(name)).unwrap(), mesh, "{name}");
     }
-    let mut pc2 = ReplaySource::open_pc2(&dir.path().join("m.pc2"), &dir.path().join("m_le.ply"), None).unwrap();
+    let mut pc2 = ReplaySource::open_pc2(
+        &dir.path().join("m.pc2"),
+        &dir.path().join("m_le.ply"),
+        &InputSettings::default(),
+        None,
+    )
+    .unwrap();
     let Some(SourceItem::Frame(f)) = pc2.next_item() else { panic!() };
     assert_eq!(f.positions, mesh.positions);
     assert_eq!(f.faces.as_deref(), Some(&mesh.faces));

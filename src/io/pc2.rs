@@ -6,8 +6,9 @@
 //! start, `f32` sample rate, `i32` sample count (32 bytes in all), then `samples × points × 3` `f32`.
 //! A PC2 file carries positions only; the faces come from an OBJ or PLY of the same vertices.
 //!
-//! Time stamps: sample `k` is at `start + k / sample_rate` seconds (the convention of this project: the
-//! header's start in seconds and its rate in samples per second).
+//! Time stamps: as 3ds Max and Blender write the header, `start` is the first sample's frame and
+//! `sample_rate` the frames between samples (1 = every frame, 0.5 = twice a frame), so sample `k` is at frame
+//! `start + k · sample_rate`, i.e. `(start + k · sample_rate) / fps` seconds with `fps` = `input.fps`.
 
 use std::fs::File;
 use std::io::{Read, Seek, SeekFrom, Write};
@@ -63,7 +64,7 @@ impl Pc2Header {
             return Err(berr(20, format!("start time {start} is not finite")));
         }
         if !(sample_rate.is_finite() && sample_rate > 0.0) {
-            return Err(berr(24, format!("sample rate {sample_rate} must be a positive number (samples per second)")));
+            return Err(berr(24, format!("sample rate {sample_rate} must be a positive number (frames per sample)")));
         }
         if samples < 0 {
             return Err(berr(28, format!("negative sample count {samples}")));
@@ -82,9 +83,9 @@ impl Pc2Header {
         (HEADER_LEN as u64).saturating_add(u64::from(k).saturating_mul(self.frame_len()))
     }
 
-    /// Time stamp of sample `k` in seconds: `start + k / sample_rate`.
-    pub fn time(&self, k: u64) -> f64 {
-        f64::from(self.start) + k as f64 / f64::from(self.sample_rate)
+    /// Time stamp of sample `k` in seconds at `fps` frames per second: `(start + k · sample_rate) / fps`.
+    pub fn time(&self, k: u64, fps: f64) -> f64 {
+        (f64::from(self.start) + k as f64 * f64::from(self.sample_rate)) / fps
     }
 
     /// The header's 32 bytes.
@@ -151,7 +152,8 @@ pub fn parse_pc2(bytes: &[u8], origin: &str) -> Result<(Pc2Header, Vec<Vec<Vec3>
     Ok((header, frames))
 }
 
-/// Writes a PC2 file: `frames` (all of the same length) at `start + k / sample_rate`.
+/// Writes a PC2 file: `frames` (all of the same length), the first at frame `start`, one every `sample_rate`
+/// frames.
 /// Coordinates are stored as `f32` (the format's only type).
 pub fn write_pc2(w: &mut impl Write, start: f32, sample_rate: f32, frames: &[Vec<Vec3>]) -> std::io::Result<()> {
     let invalid = |m: String| std::io::Error::new(std::io::ErrorKind::InvalidInput, m);
@@ -252,8 +254,9 @@ mod tests {
         let (h, back) = parse_pc2(&out, "a.pc2").unwrap();
         assert_eq!(h, Pc2Header { points: 2, start: 2.0, sample_rate: 4.0, samples: 2 });
         assert_eq!(back, frames);
-        assert_eq!(h.time(0), 2.0);
-        assert_eq!(h.time(3), 2.75);
+        // Start at frame 2, a sample every 4 frames, 8 frames per second.
+        assert_eq!(h.time(0, 8.0), 0.25);
+        assert_eq!(h.time(3, 8.0), 1.75);
     }
 
     #[test]

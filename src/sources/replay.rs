@@ -19,7 +19,7 @@ use crate::mesh::Frame;
 
 enum Recording {
     Directory { files: Vec<(u64, PathBuf)>, fps: f64 },
-    Pc2 { file: Pc2File, faces: Arc<Vec<[u32; 3]>>, truncation_reported: bool },
+    Pc2 { file: Pc2File, faces: Arc<Vec<[u32; 3]>>, fps: f64, truncation_reported: bool },
 }
 
 /// Paces frames at their time stamps: frame time `t` is yielded at `start + (t - t0)` on the clock.
@@ -79,7 +79,7 @@ impl ReplaySource {
         }
         let mesh = ["obj", "ply", "OBJ", "PLY"].iter().map(|e| path.with_extension(e)).find(|p| p.is_file());
         match mesh {
-            Some(mesh) => Self::open_pc2(path, &mesh, resume_after),
+            Some(mesh) => Self::open_pc2(path, &mesh, input, resume_after),
             None => Err(ReadError::Content {
                 origin: path.display().to_string(),
                 reason: "a PC2 file carries no faces and no .obj or .ply of the same name lies beside it; \
@@ -91,7 +91,12 @@ impl ReplaySource {
 
     /// Opens the point cache `pc2` with the faces of `mesh` (OBJ or PLY with the same vertex count).
     /// Every frame carries the mesh's faces (one shared list).
-    pub fn open_pc2(pc2: &Path, mesh: &Path, resume_after: Option<u64>) -> Result<Self, ReadError> {
+    pub fn open_pc2(
+        pc2: &Path,
+        mesh: &Path,
+        input: &InputSettings,
+        resume_after: Option<u64>,
+    ) -> Result<Self, ReadError> {
         if MeshFormat::of_path(mesh).is_none() {
             return Err(ReadError::Extension { path: mesh.display().to_string() });
         }
@@ -109,7 +114,7 @@ impl ReplaySource {
             });
         }
         let faces = Arc::new(mesh_data.faces);
-        Ok(Self::new(Recording::Pc2 { file, faces, truncation_reported: false }, resume_after))
+        Ok(Self::new(Recording::Pc2 { file, faces, fps: input.fps, truncation_reported: false }, resume_after))
     }
 
     fn new(recording: Recording, resume_after: Option<u64>) -> Self {
@@ -169,7 +174,7 @@ impl ReplaySource {
                     None => Some(item),
                 }
             }
-            Recording::Pc2 { file, faces, truncation_reported } => {
+            Recording::Pc2 { file, faces, fps, truncation_reported } => {
                 let k = u32::try_from(index).ok().filter(|&k| k < file.header().samples)?;
                 if k >= file.complete_samples() {
                     if *truncation_reported {
@@ -183,7 +188,7 @@ impl ReplaySource {
                 Some(match file.frame(k) {
                     Ok(positions) => SourceItem::Frame(Frame {
                         index,
-                        time: file.header().time(index),
+                        time: file.header().time(index, *fps),
                         positions,
                         faces: Some(faces.clone()),
                         origin: format!("{}#{k}", file.origin()),
