@@ -12,55 +12,10 @@ use std::hint::black_box;
 use criterion::{Criterion, criterion_group, criterion_main};
 use strainmatch::codebook::{Codebook, TrainingSequence};
 use strainmatch::config::{CodebookSettings, GedSettings};
+use strainmatch::graph::KeyFrameGraph;
 use strainmatch::graph::ged::{CostModel, Ged, Refine, bipartite_edit_path, bipartite_ged, exact_ged};
-use strainmatch::graph::{GraphNode, KeyFrameGraph, NodeKind};
 use strainmatch::rng::SplitMix64;
-
-fn find(c: &mut [usize], x: usize) -> usize {
-    let mut r = x;
-    while c[r] != r {
-        r = c[r];
-    }
-    c[x] = r;
-    r
-}
-
-/// Rigid nodes: the parts merged across inactive joints; one deformed node per active joint.
-fn skeleton_graph(parent: &[usize], active: &[bool]) -> KeyFrameGraph {
-    let n = parent.len() + 1;
-    let mut comp: Vec<usize> = (0..n).collect();
-    for (j, (&p, &on)) in parent.iter().zip(active).enumerate() {
-        if !on {
-            let (a, b) = (find(&mut comp, j + 1), find(&mut comp, p));
-            comp[a.max(b)] = a.min(b);
-        }
-    }
-    let mut id = vec![usize::MAX; n];
-    let mut kinds = Vec::new();
-    for v in 0..n {
-        let r = find(&mut comp, v);
-        if id[r] == usize::MAX {
-            id[r] = kinds.len();
-            kinds.push(NodeKind::Rigid);
-        }
-        id[v] = id[r];
-    }
-    let mut edges = Vec::new();
-    for (j, (&p, &on)) in parent.iter().zip(active).enumerate() {
-        if on {
-            let band = kinds.len() as u32;
-            kinds.push(NodeKind::Deformed);
-            edges.push([id[j + 1] as u32, band]);
-            edges.push([id[p] as u32, band]);
-        }
-    }
-    let nodes = kinds
-        .iter()
-        .enumerate()
-        .map(|(i, &kind)| GraphNode { kind, triangles: 1, area_fraction: 0.0, first_triangle: i as u32 })
-        .collect();
-    KeyFrameGraph::from_parts(nodes, &edges)
-}
+use strainmatch::synth::skeleton_key_frame_graph;
 
 /// `count` sequences of `key_frames` key frames each: a cycle of 3–8 joint activations per sequence.
 fn sequences(seed: u64, count: usize, key_frames: usize) -> Vec<TrainingSequence> {
@@ -79,7 +34,7 @@ fn sequences(seed: u64, count: usize, key_frames: usize) -> Vec<TrainingSequence
                         let j = rng.below(active.len() as u64) as usize;
                         active[j] = !active[j];
                     }
-                    skeleton_graph(&parent, &active)
+                    skeleton_key_frame_graph(&parent, &active)
                 })
                 .collect();
             TrainingSequence {

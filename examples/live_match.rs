@@ -8,8 +8,8 @@ use std::sync::Arc;
 use strainmatch::batch::{Keep, build_codebook, segment_frames};
 use strainmatch::config::Config;
 use strainmatch::events::Event;
-use strainmatch::mesh::{Frame, Topology};
-use strainmatch::pipeline::{Input, Pipeline, PostStage, run_threaded};
+use strainmatch::mesh::Topology;
+use strainmatch::pipeline::{Input, Pipeline, PostStage, inputs_from_positions, run_threaded};
 use strainmatch::synth::{MotionKind, MotionParams, Shape, generate};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -29,20 +29,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let topology = Topology::new(live.frames[0].len(), live.faces.clone())?;
     let mut pipeline = Pipeline::new(&topology, &config)?;
     pipeline.set_post(PostStage::with_codebook(codebook, &config)?);
-    let inputs: Vec<Input> = live
-        .frames
-        .into_iter()
-        .enumerate()
-        .map(|(i, positions)| {
-            Input::Frame(Frame {
-                index: i as u64,
-                time: i as f64 / 30.0,
-                positions,
-                faces: None,
-                origin: format!("#{i}"),
-            })
-        })
-        .collect();
+    let inputs: Vec<Input> = inputs_from_positions("live", &live.frames, config.input.fps).collect();
     run_threaded(pipeline, inputs, 8, |event| {
         if let Event::Match { frame, best, .. } = &event
             && let Some(top) = best.first()

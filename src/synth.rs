@@ -337,6 +337,47 @@ pub fn add_noise(frames: &mut [Vec<Vec3>], fraction: f64, seed: u64) {
     }
 }
 
+/// The key-frame graph of a skeleton whose `active` joints are deforming, as a skinned character gives
+/// (for benchmarks and tests of the graph stages, without meshes): joint `j + 1` hangs from `parent[j]`;
+/// rigid nodes are the parts merged across inactive joints, and each active joint is a deformed node
+/// between the two parts it joins. Node attributes are placeholders (one triangle each, no area).
+pub fn skeleton_key_frame_graph(parent: &[usize], active: &[bool]) -> crate::graph::KeyFrameGraph {
+    use crate::graph::{GraphNode, KeyFrameGraph, NodeKind};
+    let n = parent.len() + 1;
+    let mut parts = crate::segment::UnionFind::new(n);
+    for (j, (&p, &on)) in parent.iter().zip(active).enumerate() {
+        if !on {
+            parts.union(j as u32 + 1, p as u32);
+        }
+    }
+    // Rigid nodes numbered by their smallest joint, in joint order.
+    let mut id = vec![usize::MAX; n];
+    let mut kinds = Vec::new();
+    for v in 0..n {
+        let r = parts.find(v as u32) as usize;
+        if id[r] == usize::MAX {
+            id[r] = kinds.len();
+            kinds.push(NodeKind::Rigid);
+        }
+        id[v] = id[r];
+    }
+    let mut edges = Vec::new();
+    for (j, (&p, &on)) in parent.iter().zip(active).enumerate() {
+        if on {
+            let band = kinds.len() as u32;
+            kinds.push(NodeKind::Deformed);
+            edges.push([id[j + 1] as u32, band]);
+            edges.push([id[p] as u32, band]);
+        }
+    }
+    let nodes = kinds
+        .iter()
+        .enumerate()
+        .map(|(i, &kind)| GraphNode { kind, triangles: 1, area_fraction: 0.0, first_triangle: i as u32 })
+        .collect();
+    KeyFrameGraph::from_parts(nodes, &edges)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -348,6 +389,20 @@ mod tests {
         let a = bend([0.1, 0.0, z1 - 1e-9], z0, z1, th);
         let b = bend([0.1, 0.0, z1 + 1e-9], z0, z1, th);
         assert!(crate::math::norm(crate::math::sub(a, b)) < 1e-8);
+    }
+
+    #[test]
+    fn skeleton_graphs_have_a_band_per_active_joint() {
+        use crate::graph::NodeKind;
+        // A chain 0-1-2-3 with joints 1 and 3 active: parts {0}, {1, 2}, {3}; bands between them.
+        let g = skeleton_key_frame_graph(&[0, 1, 2], &[true, false, true]);
+        assert_eq!(
+            g.kinds(),
+            vec![NodeKind::Rigid, NodeKind::Rigid, NodeKind::Rigid, NodeKind::Deformed, NodeKind::Deformed]
+        );
+        assert_eq!(g.edges(), vec![[0, 3], [1, 3], [1, 4], [2, 4]]);
+        let none = skeleton_key_frame_graph(&[0, 1, 2], &[false; 3]);
+        assert_eq!(none.kinds(), vec![NodeKind::Rigid]);
     }
 
     #[test]

@@ -8,6 +8,7 @@ use strainmatch::codebook::{Codebook, CodebookError, TrainingSequence, train_pai
 use strainmatch::config::{CodebookSettings, GedSettings};
 use strainmatch::graph::{GraphNode, KeyFrameGraph, NodeKind};
 use strainmatch::rng::SplitMix64;
+use strainmatch::synth::skeleton_key_frame_graph;
 
 fn graph(kinds: &[NodeKind], edges: &[[u32; 2]]) -> KeyFrameGraph {
     let nodes = kinds
@@ -16,47 +17,6 @@ fn graph(kinds: &[NodeKind], edges: &[[u32; 2]]) -> KeyFrameGraph {
         .map(|(i, &kind)| GraphNode { kind, triangles: 1, area_fraction: 0.0, first_triangle: i as u32 })
         .collect();
     KeyFrameGraph::from_parts(nodes, edges)
-}
-
-/// The key-frame graph of a skeleton (a tree of rigid parts) whose `active` joints are deformed bands:
-/// rigid nodes are the parts merged across inactive joints, each active joint a deformed node between.
-fn skeleton_graph(parent: &[usize], active: &[bool]) -> KeyFrameGraph {
-    let n = parent.len() + 1;
-    let mut comp: Vec<usize> = (0..n).collect();
-    fn find(c: &mut [usize], x: usize) -> usize {
-        let mut r = x;
-        while c[r] != r {
-            r = c[r];
-        }
-        c[x] = r;
-        r
-    }
-    for (j, (&p, &on)) in parent.iter().zip(active).enumerate() {
-        if !on {
-            let (a, b) = (find(&mut comp, j + 1), find(&mut comp, p));
-            comp[a.max(b)] = a.min(b);
-        }
-    }
-    let mut id = vec![usize::MAX; n];
-    let mut kinds = Vec::new();
-    for v in 0..n {
-        let r = find(&mut comp, v);
-        if id[r] == usize::MAX {
-            id[r] = kinds.len();
-            kinds.push(NodeKind::Rigid);
-        }
-        id[v] = id[r];
-    }
-    let mut edges = Vec::new();
-    for (j, (&p, &on)) in parent.iter().zip(active).enumerate() {
-        if on {
-            let band = kinds.len() as u32;
-            kinds.push(NodeKind::Deformed);
-            edges.push([id[j + 1] as u32, band]);
-            edges.push([id[p] as u32, band]);
-        }
-    }
-    graph(&kinds, &edges)
 }
 
 fn sequences(seed: u64, count: usize, key_frames: usize) -> Vec<TrainingSequence> {
@@ -68,7 +28,7 @@ fn sequences(seed: u64, count: usize, key_frames: usize) -> Vec<TrainingSequence
             let cycle: Vec<Vec<bool>> =
                 (0..3 + rng.below(3)).map(|_| parent.iter().map(|_| rng.next_f64() < 0.4).collect()).collect();
             let graphs: Vec<KeyFrameGraph> =
-                (0..key_frames).map(|k| skeleton_graph(&parent, &cycle[k % cycle.len()])).collect();
+                (0..key_frames).map(|k| skeleton_key_frame_graph(&parent, &cycle[k % cycle.len()])).collect();
             TrainingSequence {
                 name: format!("seq{s}"),
                 frames: (0..key_frames as u64).map(|k| 3 * k).collect(),

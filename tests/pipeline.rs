@@ -33,6 +33,24 @@ fn topology(seq: &SynthSequence) -> Topology {
     Topology::new(seq.frames[0].len(), seq.faces.clone()).unwrap()
 }
 
+/// Each frame's strain, straight from the strain stage.
+fn strain_frames(seq: &SynthSequence, topo: &Topology) -> Vec<strainmatch::strain::StrainFrame> {
+    let mut strain = StrainStage::new(topo, &StrainSettings::default());
+    seq.frames
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            strain.push(&Frame {
+                index: i as u64,
+                time: i as f64 / 30.0,
+                positions: p.clone(),
+                faces: None,
+                origin: String::new(),
+            })
+        })
+        .collect()
+}
+
 fn key_frames(events: &[Event]) -> Vec<&KeyFrame> {
     events
         .iter()
@@ -103,14 +121,7 @@ fn rigid_motion_has_no_segments() {
 fn running_sigma_at_frame_p_equals_global_sigma_over_frames_up_to_p() {
     let seq = generate(MotionKind::Twist, &MotionParams { frames: 12, ..Default::default() });
     let topo = topology(&seq);
-    let mut strain = StrainStage::new(&topo, &StrainSettings::default());
-    let strains: Vec<_> = inputs(&seq)
-        .into_iter()
-        .map(|i| match i {
-            Input::Frame(f) => strain.push(&f),
-            _ => unreachable!(),
-        })
-        .collect();
+    let strains = strain_frames(&seq, &topo);
     // Without smoothing (the paper) and with it: σ is taken over the strain the labels see.
     for smoothing in [0, 4] {
         let settings = LabelSettings { smoothing, ..LabelSettings::default() };
@@ -151,14 +162,7 @@ fn running_sigma_at_frame_p_equals_global_sigma_over_frames_up_to_p() {
 fn window_and_fixed_sigma() {
     let seq = generate(MotionKind::Twist, &MotionParams { frames: 10, ..Default::default() });
     let topo = topology(&seq);
-    let mut strain = StrainStage::new(&topo, &StrainSettings::default());
-    let strains: Vec<_> = inputs(&seq)
-        .into_iter()
-        .map(|i| match i {
-            Input::Frame(f) => strain.push(&f),
-            _ => unreachable!(),
-        })
-        .collect();
+    let strains = strain_frames(&seq, &topo);
     // Unsmoothed, so that the oracle can use the raw strain.
     let w = LabelSettings { sigma: SigmaPolicy::Window(3), smoothing: 0, ..Default::default() };
     let mut l = Labeler::new(&topo, &w).unwrap();
