@@ -5,7 +5,8 @@
 //! insertion, the degree), then the true cost of the induced edit path, an upper bound of the exact
 //! distance. Counting star edges per neighbour kind (instead of the plain `|deg u − deg v|`) breaks the
 //! many ties of key-frame forests: on small forests it lowered the mean bipartite/exact ratio from 1.59
-//! to 1.37 (`cargo test --test ged quality -- --nocapture`).
+//! to 1.37, and solving the assignment on its n1 × n2 core (other tie-breaks) gives 1.34
+//! (`cargo test --test ged quality -- --nocapture`).
 //!
 //! This file owns the cost matrix and the induced path; the solver is [`super::assignment`].
 
