@@ -1,12 +1,11 @@
 //! The bipartite approximation of graph edit distance (Riesen & Bunke 2009): one linear assignment over
-//! the `(n1+n2) × (n1+n2)` matrix of node edit costs (solved on its equivalent `n1 × n2` core) plus half the
-//! cost of editing each node's star of
-//! edges (for a substitution, the difference of the neighbour counts per neighbour kind; for a deletion or
-//! insertion, the degree), then the true cost of the induced edit path, an upper bound of the exact
-//! distance. Counting star edges per neighbour kind (instead of the plain `|deg u − deg v|`) breaks the
-//! many ties of key-frame forests: on small forests it lowered the mean bipartite/exact ratio from 1.59
-//! to 1.37, and solving the assignment on its n1 × n2 core (other tie-breaks) gives 1.34
-//! (`cargo test --test ged quality -- --nocapture`).
+//! the `(n1+n2) × (n1+n2)` matrix of node edit costs (solved on its equivalent `n1 × n2` core) plus half
+//! the cost of editing each node's star of edges (for a substitution, the difference of the neighbour
+//! counts per neighbour kind; for a deletion or insertion, the degree), then the true cost of the induced
+//! edit path, an upper bound of the exact distance. Counting star edges per neighbour kind (instead of the
+//! plain `|deg u − deg v|`) breaks the many ties of key-frame forests: on small forests it lowered the mean
+//! bipartite/exact ratio from 1.59 to 1.37, and solving the assignment on its `n1 × n2` core (other
+//! tie-breaks) gives 1.34 (`cargo test --test ged quality -- --nocapture`).
 //!
 //! This file owns the cost matrix and the induced path; the solver is [`super::assignment`].
 
