@@ -342,7 +342,7 @@ pub fn add_noise(frames: &mut [Vec<Vec3>], fraction: f64, seed: u64) {
 /// rigid nodes are the parts merged across inactive joints, and each active joint is a deformed node
 /// between the two parts it joins. Node attributes are placeholders (one triangle each, no area).
 pub fn skeleton_key_frame_graph(parent: &[usize], active: &[bool]) -> crate::graph::KeyFrameGraph {
-    use crate::graph::{GraphNode, KeyFrameGraph, NodeKind};
+    use crate::graph::{KeyFrameGraph, NodeKind};
     let n = parent.len() + 1;
     let mut parts = crate::segment::UnionFind::new(n);
     for (j, (&p, &on)) in parent.iter().zip(active).enumerate() {
@@ -370,12 +370,7 @@ pub fn skeleton_key_frame_graph(parent: &[usize], active: &[bool]) -> crate::gra
             edges.push([id[p] as u32, band]);
         }
     }
-    let nodes = kinds
-        .iter()
-        .enumerate()
-        .map(|(i, &kind)| GraphNode { kind, triangles: 1, area_fraction: 0.0, first_triangle: i as u32 })
-        .collect();
-    KeyFrameGraph::from_parts(nodes, &edges)
+    KeyFrameGraph::from_kinds(&kinds, &edges)
 }
 
 #[cfg(test)]

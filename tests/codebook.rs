@@ -6,17 +6,12 @@ use strainmatch::codebook::kmeans::{kmeans, nearest};
 use strainmatch::codebook::pca::{Components, Pca};
 use strainmatch::codebook::{Codebook, CodebookError, TrainingSequence, train_pair};
 use strainmatch::config::{CodebookSettings, GedSettings};
-use strainmatch::graph::{GraphNode, KeyFrameGraph, NodeKind};
+use strainmatch::graph::{KeyFrameGraph, NodeKind};
 use strainmatch::rng::SplitMix64;
 use strainmatch::synth::skeleton_key_frame_graph;
 
 fn graph(kinds: &[NodeKind], edges: &[[u32; 2]]) -> KeyFrameGraph {
-    let nodes = kinds
-        .iter()
-        .enumerate()
-        .map(|(i, &kind)| GraphNode { kind, triangles: 1, area_fraction: 0.0, first_triangle: i as u32 })
-        .collect();
-    KeyFrameGraph::from_parts(nodes, edges)
+    KeyFrameGraph::from_kinds(kinds, edges)
 }
 
 fn sequences(seed: u64, count: usize, key_frames: usize) -> Vec<TrainingSequence> {

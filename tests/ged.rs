@@ -13,18 +13,13 @@ use strainmatch::graph::ged::{
     self, CostModel, Ged, GraphSet, Refine, bipartite_edit_path, bipartite_ged, canonical_hash, distance_matrix,
     edit_path_cost, exact_edit_path, exact_ged,
 };
-use strainmatch::graph::{GraphNode, KeyFrameGraph, NodeKind};
+use strainmatch::graph::{KeyFrameGraph, NodeKind};
 use strainmatch::rng::SplitMix64;
 
 const TOL: f64 = 1e-9;
 
 fn graph(kinds: &[NodeKind], edges: &[[u32; 2]]) -> KeyFrameGraph {
-    let nodes = kinds
-        .iter()
-        .enumerate()
-        .map(|(i, &kind)| GraphNode { kind, triangles: 1, area_fraction: 0.0, first_triangle: i as u32 })
-        .collect();
-    KeyFrameGraph::from_parts(nodes, edges)
+    KeyFrameGraph::from_kinds(kinds, edges)
 }
 
 fn decode(v: &Value) -> KeyFrameGraph {

@@ -88,6 +88,18 @@ impl KeyFrameGraph {
         Self { graph }
     }
 
+    /// A graph of the given node kinds and edges, with placeholder node attributes (one triangle each, no
+    /// area, `first_triangle` = node index): for graphs made without a mesh (tests, benchmarks, synthetic
+    /// skeletons). Graph edit distance looks only at kinds and edges.
+    pub fn from_kinds(kinds: &[NodeKind], edges: &[[u32; 2]]) -> Self {
+        let nodes = kinds
+            .iter()
+            .enumerate()
+            .map(|(i, &kind)| GraphNode { kind, triangles: 1, area_fraction: 0.0, first_triangle: i as u32 })
+            .collect();
+        Self::from_parts(nodes, edges)
+    }
+
     /// Builds the graph of one frame from its segmented mask (`st[t]` true = inside a segment) and the
     /// triangle areas at that frame. Regions are grown by edge adjacency; each region is a node.
     ///
