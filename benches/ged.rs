@@ -111,14 +111,14 @@ fn bench(c: &mut Criterion) {
     let cb = CodebookSettings::default();
     quality();
     for refine in ["none", "ipfp", "swap"] {
-        report(&training, &GedSettings { refine: refine.into(), ..ged.clone() }, &cb);
+        report(&training, &GedSettings { refine: refine.parse().unwrap(), ..ged.clone() }, &cb);
     }
-    report(&training, &GedSettings { normalize: "size".into(), ..ged.clone() }, &cb);
+    report(&training, &GedSettings { normalize: strainmatch::config::GedNormalize::Size, ..ged.clone() }, &cb);
 
     let mut group = c.benchmark_group("codebook");
     group.sample_size(10);
     for refine in ["none", "ipfp", "swap"] {
-        let g = GedSettings { refine: refine.into(), ..ged.clone() };
+        let g = GedSettings { refine: refine.parse().unwrap(), ..ged.clone() };
         group.bench_function(format!("train_1120_graphs_refine_{refine}"), |b| {
             b.iter(|| Codebook::train(black_box(&training), &g, &cb).expect("train"))
         });

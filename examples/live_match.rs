@@ -9,7 +9,7 @@ use strainmatch::batch::{Keep, build_codebook, segment_frames};
 use strainmatch::config::Config;
 use strainmatch::events::Event;
 use strainmatch::mesh::Topology;
-use strainmatch::pipeline::{Input, Pipeline, PostStage, inputs_from_positions, run_threaded};
+use strainmatch::pipeline::{Input, Pipeline, PostStage, inputs_from_positions};
 use strainmatch::synth::{MotionKind, MotionParams, Shape, generate};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -30,7 +30,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut pipeline = Pipeline::new(&topology, &config)?;
     pipeline.set_post(PostStage::with_codebook(codebook, &config)?);
     let inputs: Vec<Input> = inputs_from_positions("live", &live.frames, config.input.fps).collect();
-    run_threaded(pipeline, inputs, 8, |event| {
+    pipeline.run_threaded(inputs, 8, |event| {
         if let Event::Match { frame, best, .. } = &event
             && let Some(top) = best.first()
         {

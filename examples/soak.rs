@@ -12,7 +12,7 @@ use strainmatch::config::Config;
 use strainmatch::events::Event;
 use strainmatch::io::pc2::Pc2Header;
 use strainmatch::mesh::{Frame, Topology};
-use strainmatch::pipeline::{Input, Pipeline, run_threaded};
+use strainmatch::pipeline::{Input, Pipeline};
 use strainmatch::synth::{MotionKind, MotionParams, generate};
 
 /// Peak resident set size in kB, from /proc (Linux).
@@ -59,7 +59,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     });
     let start = std::time::Instant::now();
     let mut key_frames = 0u64;
-    run_threaded(pipeline, inputs, 16, |e| {
+    pipeline.run_threaded(inputs, 16, |e| {
         key_frames += matches!(e, Event::KeyFrame(_)) as u64;
         Ok::<(), ()>(())
     })

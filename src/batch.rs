@@ -16,15 +16,19 @@ use crate::codebook::{Codebook, CodebookError, ReferenceSequence, TrainingSequen
 use crate::graph::ged::ProgressFn;
 use crate::pipeline::reference_symbols;
 
-use crate::config::{Config, SigmaPolicy};
+use crate::config::{CodebookMode, Config, SigmaPolicy, SymbolKind};
+use std::convert::Infallible;
 use crate::events::{Event, KeyFrame};
 use crate::io::ReadError;
-use crate::labels::{Labeler, StrainSum};
+use crate::labels::StrainSum;
 use crate::math::Vec3;
 use crate::mesh::{Frame, Topology, TopologyError};
+use crate::labels::{LabelFrame, smooth_strain};
 use crate::pipeline::{
-    FrontOutput, FrontStage, Input, Observed, Pipeline, PipelineError, PostStage, inputs_from_positions,
+    Chain, FrontStage, Input, Node, Pipeline, PipelineError, PostStage, RunOptions, Tap, events_only,
+    inputs_from_positions, run_inline,
 };
+use crate::strain::StrainFrame;
 use crate::render::SegmentBox;
 use crate::segment::Segment;
 use crate::sources::replay::ReplaySource;
@@ -146,18 +150,18 @@ fn topology_of(frame: &Frame, path: &Path) -> Result<Topology, BatchError> {
 }
 
 /// Mean (prepared) strain over every triangle of every readable frame: the paper's global σ, first pass.
+/// The front stage and the labels' smoothing, chained, without labelling.
 fn global_mean_strain(inputs: impl Iterator<Item = Input>, topology: &Topology, config: &Config) -> f64 {
-    let mut front = FrontStage::new(topology, config);
-    let mut prep = Labeler::with_global_mean(topology, &config.labels, 0.0);
     let mut sum = StrainSum::default();
-    for input in inputs {
-        for out in front.push(input) {
-            if let FrontOutput::Strain(mut s) = out {
-                prep.prepare(&mut s.strain);
-                sum.add_frame(&s.strain);
-            }
-        }
-    }
+    let (mut values, mut scratch) = (Vec::new(), Vec::new());
+    let rounds = config.labels.smoothing;
+    let mut chain = Node::new(FrontStage::new(topology, config)).then(Tap::new(|s: &StrainFrame| {
+        values.clone_from(&s.strain);
+        smooth_strain(topology, &mut values, &mut scratch, rounds);
+        sum.add_frame(&values);
+    }));
+    let _ = run_inline(&mut chain, inputs, RunOptions::default(), |_| Ok::<(), Infallible>(()));
+    drop(chain);
     sum.mean()
 }
 
@@ -175,7 +179,7 @@ fn batch_pipeline(
     }
 }
 
-/// Runs `inputs` through `pipeline`, keeping what `keep` asks for.
+/// Runs `inputs` through `pipeline` (its stages chained with taps that keep what `keep` asks for).
 fn run_pipeline(
     name: String,
     topology: Topology,
@@ -184,40 +188,37 @@ fn run_pipeline(
     keep: Keep,
     progress: &mut dyn FnMut(u64),
 ) -> SequenceRun {
-    pipeline.segments_mut().segmenter_mut().record_finished(keep.st);
-    let mut run = SequenceRun {
-        name,
-        topology,
-        events: Vec::new(),
-        frames: Vec::new(),
-        strain: Vec::new(),
-        labels: Vec::new(),
-        st: Vec::new(),
-        segments: Vec::new(),
-    };
-    for (consumed, input) in inputs.enumerate() {
-        let events = pipeline.push_observed(input, &mut |o| match o {
-            Observed::Strain(s) => {
-                run.frames.push(s.index);
-                if keep.strain {
-                    run.strain.push(s.strain.clone());
-                }
+    pipeline.segments.segmenter_mut().record_finished(keep.st);
+    let (mut frames, mut strain, mut labels, mut events) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let Pipeline { front, labels: labeler, segments, post } = pipeline;
+    let mut chain = Node::new(front)
+        .then(Tap::new(|s: &StrainFrame| {
+            frames.push(s.index);
+            if keep.strain {
+                strain.push(s.strain.clone());
             }
-            Observed::Labels(l) => {
-                if keep.labels || keep.st {
-                    run.labels.push(l.deformed.clone());
-                }
+        }))
+        .then(labeler)
+        .then(Tap::new(|l: &LabelFrame| {
+            if keep.labels || keep.st {
+                labels.push(l.deformed.clone());
             }
-        });
-        run.events.extend(events);
-        progress(consumed as u64 + 1);
-        if pipeline.stopped() {
-            break;
-        }
-    }
-    run.events.extend(pipeline.finish());
+        }))
+        .then(segments)
+        .then(post);
+    let mut consumed = 0u64;
+    let counted = inputs.inspect(|_| {
+        consumed += 1;
+        progress(consumed);
+    });
+    let _ = run_inline(&mut chain, counted, RunOptions::default(), events_only(|e| {
+        events.push(e);
+        Ok::<(), Infallible>(())
+    }));
+    let finished = if keep.st { chain.first_mut().second_mut().stage_mut().segmenter_mut().take_finished() } else { Vec::new() };
+    drop(chain);
+    let mut run = SequenceRun { name, topology, events, frames, strain, labels, st: Vec::new(), segments: finished };
     if keep.st {
-        run.segments = pipeline.segments_mut().segmenter_mut().take_finished();
         let n = run.topology.triangle_count();
         run.st = vec![vec![false; n]; run.frames.len()];
         for s in &run.segments {
@@ -408,15 +409,15 @@ fn aligned_frames(alignment: &Alignment, a: &ReferenceSequence, b: &ReferenceSeq
 }
 
 fn normalisation(config: &Config) -> Normalisation {
-    config.alignment.normalize.parse().unwrap_or(Normalisation::Geometric)
+    config.alignment.normalize
 }
 
 /// The similarity matrix of segmented sequences, in `codebook.mode` (`library` or `pairwise`).
 pub fn similarity(runs: &[SequenceRun], config: &Config) -> Result<SimilarityReport, BatchError> {
-    let embeddings = config.alignment.symbols == "embeddings";
+    let embeddings = config.alignment.symbols == SymbolKind::Embeddings;
     let names: Vec<String> = runs.iter().map(|r| r.name.clone()).collect();
     let n = runs.len();
-    if config.codebook.mode == "pairwise" {
+    if config.codebook.mode == CodebookMode::Pairwise {
         let training: Vec<TrainingSequence> = runs.iter().map(training_sequence).collect();
         let index: Vec<(usize, usize)> = (0..n).flat_map(|a| (a + 1..n).map(move |b| (a, b))).collect();
         let pairs: Vec<PairReport> = index

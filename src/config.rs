@@ -9,6 +9,8 @@ use std::path::Path;
 
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
+pub use crate::align::Normalisation;
+
 /// A configuration problem. `Invalid` lists every problem found, one per line.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ConfigError {
@@ -142,19 +144,118 @@ impl Serialize for MaxLag {
 
 impl<'de> Deserialize<'de> for MaxLag {
     fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
-        #[derive(Deserialize)]
-        #[serde(untagged)]
-        enum Raw {
-            N(u64),
-            S(String),
+        struct Visitor;
+        impl serde::de::Visitor<'_> for Visitor {
+            type Value = MaxLag;
+            fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+                f.write_str("a number of frames (0 or more) or \"unlimited\"")
+            }
+            fn visit_u64<E: serde::de::Error>(self, n: u64) -> Result<MaxLag, E> {
+                Ok(MaxLag::Frames(n))
+            }
+            fn visit_i64<E: serde::de::Error>(self, n: i64) -> Result<MaxLag, E> {
+                u64::try_from(n).map(MaxLag::Frames).map_err(|_| E::invalid_value(serde::de::Unexpected::Signed(n), &self))
+            }
+            fn visit_str<E: serde::de::Error>(self, s: &str) -> Result<MaxLag, E> {
+                match s.trim() {
+                    "unlimited" => Ok(MaxLag::Unlimited),
+                    t => t.parse().map(MaxLag::Frames).map_err(|_| E::invalid_value(serde::de::Unexpected::Str(s), &self)),
+                }
+            }
         }
-        match Raw::deserialize(d)? {
-            Raw::N(n) => Ok(MaxLag::Frames(n)),
-            Raw::S(s) if s == "unlimited" => Ok(MaxLag::Unlimited),
-            Raw::S(s) => s.parse().map(MaxLag::Frames).map_err(|_| {
-                serde::de::Error::custom(format!("max_lag {s:?}: expected a frame count or \"unlimited\""))
-            }),
+        d.deserialize_any(Visitor)
+    }
+}
+
+/// A setting that takes one of a few names: its serde form, `Display` and the list of allowed names (for
+/// error messages in the user's words).
+macro_rules! named_setting {
+    ($(#[$doc:meta])* $name:ident { $($(#[$vdoc:meta])* $variant:ident = $text:literal),+ $(,)? }) => {
+        $(#[$doc])*
+        #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+        pub enum $name {
+            $($(#[$vdoc])* #[serde(rename = $text)] $variant),+
         }
+
+        impl $name {
+            /// Every allowed value, as written in the configuration.
+            pub const NAMES: &'static [&'static str] = &[$($text),+];
+
+            /// The value as written in the configuration.
+            pub fn name(self) -> &'static str {
+                match self { $($name::$variant => $text),+ }
+            }
+        }
+
+        impl fmt::Display for $name {
+            fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+                f.write_str(self.name())
+            }
+        }
+
+        impl std::str::FromStr for $name {
+            type Err = String;
+            fn from_str(s: &str) -> Result<Self, String> {
+                match s.trim() {
+                    $($text => Ok($name::$variant),)+
+                    other => Err(format!("{other:?}: expected one of {}", Self::NAMES.join(", "))),
+                }
+            }
+        }
+    };
+}
+
+named_setting! {
+    /// `ged.method`: how graph edit distances are computed.
+    GedMethodSetting {
+        /// Exact A* search.
+        Exact = "exact",
+        /// The bipartite (assignment) upper bound.
+        Bipartite = "bipartite",
+        /// Exact when both graphs have at most `exact_max_nodes` nodes, else bipartite.
+        Auto = "auto",
+    }
+}
+
+named_setting! {
+    /// `ged.normalize`: normalisation of a graph edit distance.
+    GedNormalize {
+        /// The raw cost.
+        None = "none",
+        /// Divided by |V1|+|V2|+|E1|+|E2|.
+        Size = "size",
+    }
+}
+
+named_setting! {
+    /// `ged.refine`: refinement of the bipartite path.
+    GedRefine {
+        /// No refinement.
+        None = "none",
+        /// Integer-projected fixed point iterations.
+        Ipfp = "ipfp",
+        /// Pairwise swaps.
+        Swap = "swap",
+    }
+}
+
+named_setting! {
+    /// `codebook.mode`: how batch similarity builds codebooks.
+    CodebookMode {
+        /// One codebook over every sequence.
+        Library = "library",
+        /// One codebook per pair.
+        Pairwise = "pairwise",
+    }
+}
+
+named_setting! {
+    /// `alignment.symbols`: what Smith-Waterman aligns.
+    SymbolKind {
+        /// k-means labels (the paper).
+        Clusters = "clusters",
+        /// Projected key-frame embeddings.
+        Embeddings = "embeddings",
     }
 }
 
@@ -269,25 +370,25 @@ impl SegmentSettings {
 #[serde(deny_unknown_fields, default)]
 pub struct GedSettings {
     /// `exact`, `bipartite` or `auto` (exact when both graphs have at most `exact_max_nodes` nodes).
-    pub method: String,
+    pub method: GedMethodSetting,
     /// Size limit of `auto`'s exact method.
     pub exact_max_nodes: usize,
     /// Substitution cost between a deformed and a rigid node (0 = purely structural).
     pub relabel_cost: f64,
     /// `none` or `size` (divide by |V1|+|V2|+|E1|+|E2|).
-    pub normalize: String,
+    pub normalize: GedNormalize,
     /// Refinement of the bipartite path: `none`, `ipfp` or `swap`.
-    pub refine: String,
+    pub refine: GedRefine,
 }
 
 impl Default for GedSettings {
     fn default() -> Self {
         Self {
-            method: "auto".into(),
+            method: GedMethodSetting::Auto,
             exact_max_nodes: 8,
             relabel_cost: 1.0,
-            normalize: "size".into(),
-            refine: "none".into(),
+            normalize: GedNormalize::Size,
+            refine: GedRefine::None,
         }
     }
 }
@@ -309,7 +410,7 @@ pub struct CodebookSettings {
     /// Seed of k-means++ and prototype selection.
     pub seed: u64,
     /// Batch similarity: `library` (one codebook) or `pairwise` (one per pair).
-    pub mode: String,
+    pub mode: CodebookMode,
 }
 
 impl Default for CodebookSettings {
@@ -321,7 +422,7 @@ impl Default for CodebookSettings {
             k: 6,
             restarts: 8,
             seed: 1,
-            mode: "library".into(),
+            mode: CodebookMode::Library,
         }
     }
 }
@@ -333,14 +434,14 @@ pub struct AlignmentSettings {
     /// Gap penalty ε = beta · D̄.
     pub beta: f64,
     /// Align `clusters` (k-means labels, the paper) or `embeddings` (projected key-frame vectors).
-    pub symbols: String,
+    pub symbols: SymbolKind,
     /// ρ normalisation: `geometric` (δ/√(δAA·δBB), the paper) or `shorter` (by the shorter sequence).
-    pub normalize: String,
+    pub normalize: Normalisation,
 }
 
 impl Default for AlignmentSettings {
     fn default() -> Self {
-        Self { beta: 1.0 / 6.0, symbols: "clusters".into(), normalize: "geometric".into() }
+        Self { beta: 1.0 / 6.0, symbols: SymbolKind::Clusters, normalize: Normalisation::Geometric }
     }
 }
 
@@ -407,7 +508,7 @@ pub struct Config {
     /// Named bundle of defaults applied before the file's and `--set` keys: `strainmatch` (the built-in
     /// defaults) or `paper` (the metric exactly as DESIGN §2 specifies it, every §2.9 remedy off). See
     /// [`Preset`].
-    pub preset: String,
+    pub preset: Preset,
     /// Frame input.
     pub input: InputSettings,
     /// Resampling.
@@ -437,7 +538,7 @@ pub struct Config {
 impl Default for Config {
     fn default() -> Self {
         Self {
-            preset: Preset::Strainmatch.name().into(),
+            preset: Preset::Strainmatch,
             input: InputSettings::default(),
             resample: ResampleSettings::default(),
             strain: StrainSettings::default(),
@@ -459,7 +560,8 @@ impl Default for Config {
 /// Precedence, lowest first: the built-in defaults, the preset's keys, the config file's keys, the `--set`
 /// keys. So `--set preset=paper --set ged.normalize=size` is the paper's metric with size normalisation
 /// only. The preset itself is read from `--set preset=...` (the last one wins), else from the file.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum Preset {
     /// The built-in defaults: the paper's metric with the two remedies of DESIGN §2.9 that the evaluation in
     /// `docs/results.md` favoured, `labels.smoothing = 4` and `ged.normalize = "size"`.
@@ -500,6 +602,12 @@ impl Preset {
                 ("labels.smoothing", "0"),
             ],
         }
+    }
+}
+
+impl fmt::Display for Preset {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
     }
 }
 
@@ -564,15 +672,44 @@ impl Config {
             apply_override(&mut table, &format!("{key}={value}"))?;
         }
         merge_tables(&mut table, file);
+        let mut problems = Vec::new();
+        let mut set_keys = Vec::new();
         for o in overrides {
-            apply_override(&mut table, o)?;
+            match apply_override(&mut table, o) {
+                Ok(key) => set_keys.push(key),
+                Err(e) => problems.push(e.to_string()),
+            }
         }
-        let config: Config = toml::Value::Table(table).try_into().map_err(|e: toml::de::Error| ConfigError::Parse {
-            origin: if overrides.is_empty() { origin.into() } else { format!("{origin} with --set") },
-            reason: e.to_string().trim().to_string(),
-        })?;
+        if !problems.is_empty() {
+            return Err(ConfigError::Invalid(problems));
+        }
+        let config = match toml::Value::Table(table.clone()).try_into::<Config>() {
+            Ok(c) => c,
+            Err(whole) => {
+                let mut problems = key_problems(&table, &set_keys, origin);
+                if problems.is_empty() {
+                    problems.push(format!("{origin}: {}", whole.to_string().trim()));
+                }
+                return Err(ConfigError::Invalid(problems));
+            }
+        };
         config.validate()?;
         Ok(config)
+    }
+
+    /// The configuration as TOML (what `strainmatch config` prints).
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).expect("the configuration serialises to TOML")
+    }
+
+    /// A stable digest of the settings that shape a stream's events (everything but `[watch]` and
+    /// `[checkpoint]`, which only say how the stream is followed and saved): checkpoints record it, and a
+    /// state made under another configuration is refused.
+    pub fn stream_digest(&self) -> u64 {
+        let mut c = self.clone();
+        c.watch = WatchSettings::default();
+        c.checkpoint = CheckpointSettings::default();
+        crate::checkpoint::fingerprint(c.to_toml().as_bytes())
     }
 
     /// Checks values, reporting every problem at once.
@@ -583,7 +720,6 @@ impl Config {
                 p.push(msg.to_string());
             }
         };
-        check(self.preset.parse::<Preset>().is_ok(), "preset must be strainmatch or paper");
         check(self.input.fps > 0.0 && self.input.fps.is_finite(), "input.fps must be a positive number");
         check(self.resample.fps >= 0.0 && self.resample.fps.is_finite(), "resample.fps must be >= 0 (0 = off)");
         check(self.strain.cap > 0.0, "strain.cap must be > 0");
@@ -601,32 +737,14 @@ impl Config {
             "segments.min_triangles is a fraction of the mesh's triangles, in [0, 1]",
         );
         check(self.segments.min_frames >= 1, "segments.min_frames must be >= 1");
-        check(
-            ["exact", "bipartite", "auto"].contains(&self.ged.method.as_str()),
-            "ged.method must be exact, bipartite or auto",
-        );
         check(self.ged.relabel_cost >= 0.0, "ged.relabel_cost must be >= 0");
-        check(["none", "size"].contains(&self.ged.normalize.as_str()), "ged.normalize must be none or size");
-        check(["none", "ipfp", "swap"].contains(&self.ged.refine.as_str()), "ged.refine must be none, ipfp or swap");
         check(
             self.codebook.pca_variance > 0.0 && self.codebook.pca_variance <= 1.0,
             "codebook.pca_variance must be in (0, 1]",
         );
         check(self.codebook.k >= 1, "codebook.k must be >= 1");
         check(self.codebook.restarts >= 1, "codebook.restarts must be >= 1");
-        check(
-            ["library", "pairwise"].contains(&self.codebook.mode.as_str()),
-            "codebook.mode must be library or pairwise",
-        );
         check(self.alignment.beta >= 0.0, "alignment.beta must be >= 0");
-        check(
-            ["clusters", "embeddings"].contains(&self.alignment.symbols.as_str()),
-            "alignment.symbols must be clusters or embeddings",
-        );
-        check(
-            ["geometric", "shorter"].contains(&self.alignment.normalize.as_str()),
-            "alignment.normalize must be geometric or shorter",
-        );
         check(self.matching.top >= 1, "matching.top must be >= 1");
         check(self.watch.gap_timeout >= 0.0, "watch.gap_timeout must be >= 0");
         check(self.watch.settle >= 0.0, "watch.settle must be >= 0");
@@ -637,7 +755,7 @@ impl Config {
 
 /// Applies one `key=value` override to a TOML table. The value is read as TOML when it parses as
 /// such (numbers, booleans, inline tables), else as a plain string (`unlimited`, `window=8`).
-fn apply_override(table: &mut toml::Table, o: &str) -> Result<(), ConfigError> {
+fn apply_override(table: &mut toml::Table, o: &str) -> Result<String, ConfigError> {
     let (key, value) = o.split_once('=').ok_or_else(|| ConfigError::BadOverride(o.into()))?;
     let key = key.trim();
     if key.is_empty() || key.split('.').any(|k| k.trim().is_empty()) {
@@ -659,7 +777,49 @@ fn apply_override(table: &mut toml::Table, o: &str) -> Result<(), ConfigError> {
         };
     }
     cur.insert(parts[parts.len() - 1].to_string(), parsed);
-    Ok(())
+    Ok(parts.join("."))
+}
+
+/// Every key of `table` whose value does not fit, each tried alone over the built-in defaults, in the user's
+/// words: where it came from, the key, the value, and what is allowed.
+fn key_problems(table: &toml::Table, set_keys: &[String], origin: &str) -> Vec<String> {
+    let mut leaves = Vec::new();
+    collect_leaves(table, "", &mut leaves);
+    let mut problems = Vec::new();
+    for (key, value) in leaves {
+        let mut alone = toml::Table::new();
+        let mut cur = &mut alone;
+        let parts: Vec<&str> = key.split('.').collect();
+        for part in &parts[..parts.len() - 1] {
+            cur = match cur.entry(part.to_string()).or_insert_with(|| toml::Value::Table(toml::Table::new())) {
+                toml::Value::Table(t) => t,
+                _ => unreachable!("just inserted a table"),
+            };
+        }
+        cur.insert(parts[parts.len() - 1].to_string(), value.clone());
+        if let Err(e) = toml::Value::Table(alone).try_into::<Config>() {
+            let from = if set_keys.contains(&key) { "--set".to_string() } else { origin.to_string() };
+            let reason = e.to_string();
+            let reason = reason.trim().lines().last().unwrap_or("").trim().to_string();
+            problems.push(format!("{from}: {key} = {value}: {reason}"));
+        }
+    }
+    problems
+}
+
+fn collect_leaves(table: &toml::Table, prefix: &str, out: &mut Vec<(String, toml::Value)>) {
+    for (k, v) in table {
+        let key = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
+        match v {
+            toml::Value::Table(t) if !is_value_table(&key) => collect_leaves(t, &key, out),
+            _ => out.push((key, v.clone())),
+        }
+    }
+}
+
+/// Keys whose value may itself be a table.
+fn is_value_table(key: &str) -> bool {
+    key == "labels.sigma"
 }
 
 #[cfg(test)]

@@ -12,7 +12,7 @@ use crate::codebook::Codebook;
 use crate::config::Config;
 use crate::events::Event;
 use crate::mesh::Topology;
-use crate::pipeline::{Pipeline, PostStage, inputs_from_positions, run_threaded};
+use crate::pipeline::{Pipeline, PostStage, inputs_from_positions};
 use crate::synth::{MotionKind, MotionParams, Shape, SynthSequence, concatenate, generate};
 
 /// Settings the demo applies before the user's `--set` overrides: a short live window, so that the view
@@ -143,7 +143,7 @@ pub fn run_demo(config: &Config, on_event: &mut dyn FnMut(&Event)) -> Result<Dem
     pipeline.set_post(PostStage::with_codebook(codebook.clone(), config)?);
     let inputs = inputs_from_positions("live", &live.frames, config.input.fps);
     let mut live_events = Vec::new();
-    run_threaded(pipeline, inputs.collect::<Vec<_>>(), 8, |e| {
+    pipeline.run_threaded(inputs.collect::<Vec<_>>(), 8, |e| {
         on_event(&e);
         live_events.push(e);
         Ok::<(), BatchError>(())

@@ -23,7 +23,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::align::similarity::similarity_matrix;
-use crate::align::{Normalisation, Scoring, Symbol};
+use crate::align::{Scoring, Symbol};
 use crate::batch::{self, BatchError, Keep, SequenceRun};
 use crate::codebook::Codebook;
 use crate::config::Config;
@@ -452,10 +452,10 @@ fn stage_matrices(runs: &[SequenceRun], codebook: &Codebook, config: &Config) ->
 
 /// The library-mode matrix over an already trained codebook (what `batch::similarity` computes).
 fn library_matrix(codebook: &Codebook, config: &Config, names: &[String]) -> Result<Vec<Vec<f64>>, EvalError> {
-    let embeddings = config.alignment.symbols == "embeddings";
+    let embeddings = config.alignment.symbols == crate::config::SymbolKind::Embeddings;
     let scoring = Scoring::from_settings(&codebook.centres, &config.alignment).map_err(BatchError::from)?;
     let symbols: Vec<Vec<Symbol>> = codebook.references.iter().map(|r| reference_symbols(r, embeddings)).collect();
-    let normalisation = config.alignment.normalize.parse().unwrap_or(Normalisation::Geometric);
+    let normalisation = config.alignment.normalize;
     Ok(similarity_matrix(&symbols, names, &scoring, normalisation).map_err(BatchError::from)?.rho)
 }
 
@@ -549,7 +549,7 @@ pub fn evaluate(
     };
     let mut timings = Timings { segment: start.elapsed().as_secs_f64(), ..Timings::default() };
     let names: Vec<String> = runs.iter().map(|r| r.name.clone()).collect();
-    let (rho, stages) = if config.codebook.mode == "pairwise" {
+    let (rho, stages) = if config.codebook.mode == crate::config::CodebookMode::Pairwise {
         let t = Instant::now();
         let report = batch::similarity(&runs, config)?;
         timings.codebook = t.elapsed().as_secs_f64();

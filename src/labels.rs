@@ -188,6 +188,39 @@ impl Labeler {
     }
 }
 
+/// What a checkpoint keeps of a [`Labeler`]: the running sums (settings and topology come from the
+/// stream's configuration and first frame).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LabelerState {
+    running: StrainSum,
+    window: VecDeque<(f64, u64)>,
+}
+
+impl Labeler {
+    /// The state to checkpoint.
+    pub fn state(&self) -> LabelerState {
+        LabelerState { running: self.running, window: self.window.clone() }
+    }
+
+    /// Restores a state from [`Labeler::state`], checking it fits the settings.
+    pub fn restore_state(&mut self, state: LabelerState) -> Result<(), String> {
+        if let SigmaPolicy::Window(w) = self.settings.sigma
+            && state.window.len() > w
+        {
+            return Err(format!("{} frames in a σ window of {w}", state.window.len()));
+        }
+        if !matches!(self.settings.sigma, SigmaPolicy::Window(_)) && !state.window.is_empty() {
+            return Err("a σ window without the window policy".into());
+        }
+        if state.window.iter().any(|&(s, _)| !(s.is_finite() && s >= 0.0)) || !state.running.mean().is_finite() {
+            return Err("strain sums must be finite and >= 0".into());
+        }
+        self.running = state.running;
+        self.window = state.window;
+        Ok(())
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

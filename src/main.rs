@@ -4,6 +4,7 @@
 
 use std::fs;
 use std::io::{BufWriter, Write};
+use std::sync::atomic::AtomicBool;
 use std::path::{Path, PathBuf};
 
 mod eval_cmd;
@@ -12,18 +13,17 @@ use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::Ordering;
 
 use strainmatch::batch::Keep;
-use strainmatch::checkpoint::Checkpoint;
+use strainmatch::checkpoint::{CheckpointStore, FileStore};
 use strainmatch::codebook::Codebook;
 use strainmatch::config::Config;
-use strainmatch::events::{Envelope, Event, SCHEMA_VERSION};
-use strainmatch::mesh::Topology;
-use strainmatch::pipeline::{
-    Ending, Input, Pipeline, PipelineState, PostStage, RunOptions, RunOutput, run_threaded_with,
-};
+use strainmatch::events::Event;
+use strainmatch::pipeline::PostStage;
 use strainmatch::render;
+use strainmatch::runtime::live::{self, Start, Stream};
+use strainmatch::sinks::{Inspect, JsonLines, Sink};
 use strainmatch::sources::replay::ReplaySource;
 use strainmatch::sources::watch::WatchSource;
 use strainmatch::sources::{FrameSource, SourceItem, SystemClock};
@@ -83,6 +83,8 @@ enum Command {
     Synth(SynthCommand),
     /// Retrieval quality over ROOT/CLASS/SEQUENCE: NN accuracy, mAP, within/between-class similarity.
     Eval(eval_cmd::EvalArgs),
+    /// Print the effective configuration (defaults, preset, --config file, --set) as TOML.
+    Config(ConfigArgs),
 }
 
 #[derive(Args)]
@@ -160,6 +162,10 @@ struct LiveCommon {
     /// Bounded channel capacity between stages.
     #[arg(long, default_value_t = 16)]
     capacity: usize,
+    /// Start over: forget the state in --state (even one made for another recording or configuration)
+    /// and write a new event log.
+    #[arg(long)]
+    restart: bool,
 }
 
 #[derive(Args)]
@@ -310,56 +316,14 @@ fn parse_motion(s: &str) -> Result<MotionKind, String> {
     })
 }
 
-/// Writes events as JSON Lines with sequence numbers, counting the bytes written (for checkpoints).
-struct EventWriter {
-    out: Box<dyn Write>,
-    seq: u64,
-    bytes: u64,
-}
-
-impl EventWriter {
-    fn open(path: Option<&Path>) -> Result<Self> {
-        let out: Box<dyn Write> = match path {
-            Some(p) => {
-                Box::new(BufWriter::new(fs::File::create(p).with_context(|| format!("creating {}", p.display()))?))
-            }
-            None => Box::new(BufWriter::new(std::io::stdout().lock())),
-        };
-        Ok(Self { out, seq: 0, bytes: 0 })
+/// Writes `events` as a new JSON Lines log at `path` (stdout without one).
+fn write_events(path: Option<&Path>, events: impl IntoIterator<Item = Event>) -> Result<()> {
+    let mut sink = JsonLines::new(path);
+    for e in events {
+        sink.event(e)?;
     }
-
-    /// Continues a log: cuts the file back to `bytes` (dropping events written after the checkpoint) and
-    /// appends from there, numbering from `seq`.
-    fn resume(path: Option<&Path>, bytes: u64, seq: u64) -> Result<Self> {
-        let out: Box<dyn Write> = match path {
-            Some(p) => {
-                let f = fs::OpenOptions::new()
-                    .create(true)
-                    .truncate(false)
-                    .write(true)
-                    .open(p)
-                    .with_context(|| format!("opening {}", p.display()))?;
-                f.set_len(bytes).with_context(|| format!("cutting {} back to its checkpoint", p.display()))?;
-                let mut f = f;
-                std::io::Seek::seek(&mut f, std::io::SeekFrom::End(0))?;
-                Box::new(BufWriter::new(f))
-            }
-            None => Box::new(BufWriter::new(std::io::stdout().lock())),
-        };
-        Ok(Self { out, seq, bytes })
-    }
-
-    fn write(&mut self, event: Event) -> std::io::Result<()> {
-        let env = Envelope { v: SCHEMA_VERSION, seq: self.seq, event };
-        self.seq += 1;
-        let line = env.to_json_line();
-        self.bytes += line.len() as u64 + 1;
-        writeln!(self.out, "{line}")
-    }
-
-    fn flush(&mut self) -> std::io::Result<()> {
-        self.out.flush()
-    }
+    sink.flush()?;
+    Ok(())
 }
 
 fn progress_bar(total: u64, what: &str) -> ProgressBar {
@@ -390,12 +354,8 @@ fn cmd_segment(args: SegmentArgs) -> Result<()> {
         bar.set_position(done);
     })?;
     bar.finish_and_clear();
-    let mut writer = EventWriter::open(args.events.as_deref())?;
     let key_frames = run.key_frames().len();
-    for e in run.events.iter().cloned() {
-        writer.write(e)?;
-    }
-    writer.flush()?;
+    write_events(args.events.as_deref(), run.events.iter().cloned())?;
     let (rows, n) = (run.frames.len(), run.topology.triangle_count());
     if let Some(p) = &args.dump_strain {
         let flat: Vec<f64> = run.strain.iter().flatten().copied().collect();
@@ -625,11 +585,7 @@ fn cmd_demo(args: DemoArgs) -> Result<()> {
         );
     }
     let result = strainmatch::demo::run_demo(&config, &mut |e| view.show(e))?;
-    let mut writer = EventWriter::open(Some(&out.join("events.jsonl")))?;
-    for e in &result.live_events {
-        writer.write(e.clone())?;
-    }
-    writer.flush()?;
+    write_events(Some(&out.join("events.jsonl")), result.live_events.iter().cloned())?;
     result.codebook.save(out.join("library.json"))?;
     let r = &result.similarity;
     render::heat_map(&r.names, &r.rho, None).write_png(&out.join("similarity.png"))?;
@@ -768,189 +724,92 @@ fn cmd_similarity(args: SimilarityArgs) -> Result<()> {
     Ok(())
 }
 
-/// Shutdown flag set by SIGINT and SIGTERM: sources stop, the pipeline drains, the run ends cleanly.
-fn shutdown_flag() -> Result<Arc<AtomicBool>> {
-    let flag = Arc::new(AtomicBool::new(false));
-    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        signal_hook::flag::register(sig, flag.clone())?;
-    }
-    Ok(flag)
+/// The library of `--library` with its file's fingerprint (checkpoints remember which library they used).
+fn load_library(path: Option<&Path>) -> Result<Option<(Arc<Codebook>, u64)>> {
+    let Some(p) = path else { return Ok(None) };
+    let bytes = fs::read(p).with_context(|| format!("reading {}", p.display()))?;
+    let cb = Codebook::from_json_str_named(&String::from_utf8_lossy(&bytes), &p.display().to_string())?;
+    Ok(Some((Arc::new(cb), strainmatch::checkpoint::fingerprint(&bytes))))
 }
 
-/// Where a live command starts: afresh, or from a checkpoint.
-struct LiveStart {
-    /// The library, if any.
-    codebook: Option<Arc<Codebook>>,
-    /// Its file's fingerprint (checkpoints remember which library they were made with).
-    fingerprint: Option<u64>,
-    pipeline: Option<Pipeline>,
-    writer: EventWriter,
-    resume_after: Option<u64>,
-    consumed: u64,
+/// The first frame of the recording at `path`, if one reads (to check a checkpoint's recording on resume).
+fn first_frame(path: &Path, config: &Config) -> Option<strainmatch::mesh::Frame> {
+    let mut source = ReplaySource::open(path, &config.input, None).ok()?;
+    std::iter::from_fn(|| source.next_item()).find_map(|item| match item {
+        SourceItem::Frame(f) => Some(f),
+        _ => None,
+    })
 }
 
-/// Loads the library (if any) and the checkpoint (if `--state` names an existing one); `None` when the
-/// checkpoint says the stream already ended.
-fn live_start(args: &LiveCommon) -> Result<Option<LiveStart>> {
-    let (codebook, fingerprint) = match &args.library {
-        Some(p) => {
-            let bytes = fs::read(p).with_context(|| format!("reading {}", p.display()))?;
-            let text = String::from_utf8_lossy(&bytes);
-            let cb = Codebook::from_json_str_named(&text, &p.display().to_string())?;
-            (Some(Arc::new(cb)), Some(strainmatch::checkpoint::fingerprint(&bytes)))
-        }
-        None => (None, None),
-    };
-    let start = match args.state.as_deref().filter(|p| p.exists()) {
-        Some(state_path) => {
-            let cp = Checkpoint::load(state_path, fingerprint)?;
-            if cp.finished {
-                eprintln!(
-                    "{}: this stream already ended; nothing to resume (delete the state file to run it again)",
-                    state_path.display()
-                );
-                return Ok(None);
-            }
-            let state = cp.state.context("the checkpoint holds no state")?;
-            let mut pipeline = state.pipeline;
-            if let Some(cb) = &codebook {
-                pipeline.post_mut().attach_codebook(cb.clone());
-            }
-            tracing::info!(position = ?state.last_position, seq = cp.next_seq, "resuming from {}", state_path.display());
-            Some(LiveStart {
-                codebook,
-                fingerprint,
-                pipeline: Some(pipeline),
-                writer: EventWriter::resume(args.events.as_deref(), cp.events_bytes, cp.next_seq)?,
-                resume_after: state.last_position,
-                consumed: state.consumed,
-            })
-        }
-        None => Some(LiveStart {
-            codebook,
-            fingerprint,
-            pipeline: None,
-            writer: EventWriter::open(args.events.as_deref())?,
-            resume_after: None,
-            consumed: 0,
-        }),
-    };
-    Ok(start)
-}
-
-/// Runs a live pipeline over `source` until it ends, writing events, checkpoints and the live view.
+/// Runs a live command: checks its state file, opens the source after what the state holds, and streams
+/// events to the log (and the live view) until the source ends or a signal stops it.
 fn run_live(
-    mut source: Box<dyn FrameSource>,
+    recording: &Path,
     args: &LiveCommon,
     config: &Config,
-    start: LiveStart,
-    shutdown: Arc<AtomicBool>,
     stop_reading_on_shutdown: bool,
+    open: impl FnOnce(Option<u64>, Arc<AtomicBool>) -> Result<Box<dyn FrameSource>>,
 ) -> Result<()> {
-    let LiveStart { codebook, fingerprint, pipeline, mut writer, consumed, .. } = start;
-    let mut early = Vec::new();
-    let (pipeline, first) = match pipeline {
-        Some(p) => (p, None),
-        None => {
-            let first = loop {
-                match source.next_item() {
-                    Some(SourceItem::Frame(f)) => break f,
-                    Some(item) => early.push(Input::from(item)),
-                    // Stopped before anything arrived: nothing to do.
-                    None if shutdown.load(Ordering::Relaxed) => return Ok(()),
-                    None => bail!("the stream ended before its first readable frame"),
-                }
-            };
-            let faces = first.faces.clone().context("the first frame carries no faces")?;
-            let topology = Topology::from_shared(first.positions.len(), faces)
-                .map_err(|e| anyhow::anyhow!("{}: {e}", first.origin))?;
-            let mut pipeline = Pipeline::new(&topology, config)?;
-            if let Some(cb) = &codebook {
-                pipeline.set_post(PostStage::with_codebook(cb.clone(), config)?);
-            }
-            (pipeline, Some(first))
-        }
-    };
+    if config.labels.sigma == strainmatch::config::SigmaPolicy::Global {
+        return Err(strainmatch::labels::LabelError::GlobalNeedsSequence.into());
+    }
+    let shutdown = strainmatch::sources::shutdown_on_signals()?;
+    let name = fs::canonicalize(recording).unwrap_or_else(|_| recording.to_path_buf()).display().to_string();
+    let mut stream = Stream::new(name, config);
+    stream.capacity = args.capacity;
+    if let Some((codebook, fingerprint)) = load_library(args.library.as_deref())? {
+        stream = stream.with_library(codebook, fingerprint);
+    }
+    let mut store = args.state.as_ref().map(FileStore::new);
+    let probe = store.is_some().then(|| first_frame(recording, config)).flatten();
+    let start =
+        live::start(&stream, store.as_mut().map(|s| s as &mut dyn CheckpointStore), probe.as_ref(), args.restart)?;
+    if let Start::Ended(_) = start {
+        eprintln!(
+            "{}: this stream already ended; nothing to resume (--restart runs it again)",
+            args.state.as_deref().unwrap_or(Path::new("")).display()
+        );
+        return Ok(());
+    }
+    let mut source = open(start.resume_after(), shutdown.clone())?;
     let mut view = LiveView::new(args.events.is_some() && stderr_is_terminal());
+    let mut sink = Inspect::new(JsonLines::new(args.events.as_deref()), |e: &Event| view.show(e));
     let flag = shutdown.clone();
-    let rest = std::iter::from_fn(move || {
+    let items = std::iter::from_fn(move || {
         // A watch source drains what is complete and ends by itself on shutdown; a replay stops reading.
         if stop_reading_on_shutdown && flag.load(Ordering::Relaxed) {
             return None;
         }
         source.next_item()
     });
-    let inputs = early.into_iter().chain(first.map(Input::Frame)).chain(rest.map(Input::from));
-    let state_path = args.state.clone();
-    let options = RunOptions {
-        capacity: args.capacity,
-        checkpoint_every: state_path.as_ref().map(|_| config.checkpoint.every),
-        consumed,
-    };
-    let with_state = state_path.is_some();
-    let ending = move || if with_state && shutdown.load(Ordering::Relaxed) { Ending::Pause } else { Ending::Finish };
-    let save = |state: Option<PipelineState>, writer: &mut EventWriter| -> Result<()> {
-        let Some(path) = &state_path else { return Ok(()) };
-        writer.flush()?;
-        let finished = state.is_none();
-        let cp = Checkpoint {
-            format: strainmatch::checkpoint::FORMAT.into(),
-            version: strainmatch::pipeline::STATE_VERSION,
-            next_seq: writer.seq,
-            events_bytes: writer.bytes,
-            library: fingerprint,
-            finished,
-            state,
-        };
-        cp.save(path)?;
-        Ok(())
-    };
-    run_threaded_with(pipeline, inputs, options, &ending, |out| -> Result<()> {
-        match out {
-            RunOutput::Event(e) => {
-                view.show(&e);
-                writer.write(e)?;
-                writer.flush()?;
-            }
-            RunOutput::Checkpoint(state) => save(Some(*state), &mut writer)?,
-            // A finished stream is marked so, so that a restart does not run it twice.
-            RunOutput::Ended(Ending::Finish) => save(None, &mut writer)?,
-            RunOutput::Ended(Ending::Pause) => {}
-        }
-        Ok(())
-    })?;
-    writer.flush()?;
-    Ok(())
-}
-
-/// Live commands cannot take the whole-sequence σ: say so before watching or reading anything.
-fn check_live_config(config: &Config) -> Result<()> {
-    if config.labels.sigma == strainmatch::config::SigmaPolicy::Global {
-        return Err(strainmatch::labels::LabelError::GlobalNeedsSequence.into());
-    }
+    let store = store.as_mut().map(|s| s as &mut dyn CheckpointStore);
+    live::run(&stream, start, items, &mut sink, store, Some(&shutdown))?;
     Ok(())
 }
 
 fn cmd_watch(args: LiveArgs) -> Result<()> {
     let config = args.config.load()?;
-    check_live_config(&config)?;
-    let shutdown = shutdown_flag()?;
-    let Some(start) = live_start(&args.live)? else { return Ok(()) };
-    let source = WatchSource::start(&args.dir, &config.input, &config.watch, shutdown.clone(), start.resume_after)?;
-    eprintln!("watching {} (SIGINT or SIGTERM to stop)", args.dir.display());
-    run_live(Box::new(source), &args.live, &config, start, shutdown, false)
+    run_live(&args.dir, &args.live, &config, false, |resume_after, shutdown| {
+        let source = WatchSource::start(&args.dir, &config.input, &config.watch, shutdown, resume_after)?;
+        eprintln!("watching {} (SIGINT or SIGTERM to stop)", args.dir.display());
+        Ok(Box::new(source))
+    })
 }
 
 fn cmd_replay(args: ReplayArgs) -> Result<()> {
     let config = args.config.load()?;
-    check_live_config(&config)?;
-    let shutdown = shutdown_flag()?;
-    let Some(start) = live_start(&args.live)? else { return Ok(()) };
-    let mut source = ReplaySource::open(&args.seq, &config.input, start.resume_after)?;
-    if args.realtime {
-        source = source.with_pacing(Box::new(SystemClock::new()));
-    }
-    run_live(Box::new(source), &args.live, &config, start, shutdown, true)
+    run_live(&args.seq, &args.live, &config, true, |resume_after, _| {
+        let mut source = ReplaySource::open(&args.seq, &config.input, resume_after)?;
+        if args.realtime {
+            source = source.with_pacing(Box::new(SystemClock::new()));
+        }
+        Ok(Box::new(source))
+    })
+}
+
+fn cmd_config(args: ConfigArgs) -> Result<()> {
+    print!("{}", args.load()?.to_toml());
+    Ok(())
 }
 
 fn is_broken_pipe(e: &anyhow::Error) -> bool {
@@ -976,6 +835,7 @@ fn main() {
         Command::Replay(a) => cmd_replay(a),
         Command::Synth(c) => cmd_synth(c),
         Command::Eval(a) => eval_cmd::run(a),
+        Command::Config(a) => cmd_config(a),
     };
     if let Err(e) = result {
         if is_broken_pipe(&e) {

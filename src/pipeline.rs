@@ -1,21 +1,30 @@
-//! The pipeline: the stages composed, driven either directly ([`Pipeline`], for batch commands and tests)
-//! or one thread per stage with bounded channels ([`run_threaded`], for live commands). Both drivers call
-//! the same stage functions in the same order, so they give identical events (a test asserts it).
+//! The stages composed into one chain, and the one generic way to drive a chain: inline on the calling
+//! thread ([`run_inline`]: batch commands, tests) or one thread per stage connected by bounded channels
+//! ([`run_threaded`]: live commands). Both drivers hand every stage the same [`Msg`]s in the same order, so
+//! they give identical events (a test asserts it for every chain, at channel capacities 1 and 64).
 //!
-//! Stages: [`FrontStage`] (frame order and topology checks, strain), [`Labeler`], [`SegmentStage`]
-//! (segments, key frames, per-frame events) and [`PostStage`] (codebook labels and live matching, when a
-//! codebook is loaded). This module owns threads and channels; the stages themselves do no I/O.
+//! A stage implements [`Stage`]: it takes one input and appends its outputs, passes events through,
+//! finishes at the end of the stream, and saves and restores its own state. Stages are joined with
+//! [`Chain::then`]; adding a stage is a change to the chain, not to the drivers. The standard chain is
+//! [`FrontStage`] (frame order and topology checks, strain) → [`Labeler`] → [`SegmentStage`] (segments, key
+//! frames, per-frame events) → [`PostStage`] (codebook labels and live matching, when a codebook is loaded);
+//! [`Pipeline`] builds it.
+//!
+//! This module owns the stage plumbing, threads and channels. It does no I/O: sources feed it, sinks and
+//! checkpoint stores ([`crate::sinks`], [`crate::runtime`]) take what comes out.
 
 use std::collections::VecDeque;
+use std::convert::Infallible;
 use std::sync::Arc;
+use std::thread::Scope;
 
-use crossbeam_channel::{Receiver, Sender, bounded};
+use crossbeam_channel::{Receiver, bounded};
 use serde::{Deserialize, Serialize};
 
 use crate::align::live::{LiveMatcher, LiveReference};
-use crate::align::{AlignError, Normalisation, Scoring, Symbol};
+use crate::align::{AlignError, Scoring, Symbol};
 use crate::codebook::{Codebook, ReferenceSequence};
-use crate::config::{Config, OnError};
+use crate::config::{Config, OnError, SymbolKind};
 use crate::events::{Event, MatchEntry};
 use crate::io::ReadError;
 use crate::io::resample::Resampler;
@@ -25,6 +34,9 @@ use crate::mesh::{Frame, FrameError, Topology};
 use crate::segment::Segmenter;
 use crate::sources::{SourceError, SourceItem};
 use crate::strain::{StrainFrame, StrainStage};
+
+// ---------------------------------------------------------------------------------------------------------
+// Inputs
 
 /// What a source hands the pipeline.
 #[derive(Debug, Clone, PartialEq)]
@@ -47,15 +59,6 @@ pub enum Input {
         /// Missing numbers.
         missing: Vec<u64>,
     },
-}
-
-/// A stage output shown to an observer (see [`Pipeline::push_observed`]).
-#[derive(Debug, Clone, Copy)]
-pub enum Observed<'a> {
-    /// A frame's strain (before smoothing).
-    Strain(&'a StrainFrame),
-    /// A frame's labels.
-    Labels(&'a LabelFrame),
 }
 
 impl From<SourceItem> for Input {
@@ -102,6 +105,552 @@ pub fn inputs_from_positions<'a>(
     })
 }
 
+// ---------------------------------------------------------------------------------------------------------
+// The stage protocol
+
+/// One message between two stages, in stream order.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Msg<T> {
+    /// Data for the next stage.
+    Data(T),
+    /// An event passing through to the sink (later stages may transform it, e.g. label a key frame).
+    Event(Event),
+    /// A checkpoint marker: each stage appends its state as it passes, so that the sink receives a
+    /// consistent cut (every stage after the same input) right after the events that input produced.
+    Checkpoint(Box<Marker>),
+    /// The end of the stream; nothing follows.
+    End(Ending),
+}
+
+/// How a stream ends.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Ending {
+    /// The input is complete: open segments end, pending key frames are emitted, a summary follows.
+    Finish,
+    /// The input pauses (shutdown with a state file): nothing is finished, a checkpoint precedes it, so that
+    /// a resumed run continues the event log exactly.
+    Pause,
+}
+
+/// A checkpoint marker on its way through the stages.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Marker {
+    /// Stream inputs consumed before the marker (frames and errors).
+    pub consumed: u64,
+    /// Last stream position the state includes (set by the front stage): a resumed source starts after it.
+    pub resume_after: Option<u64>,
+    /// Each stage's state, in chain order.
+    pub states: Vec<StageState>,
+}
+
+/// One stage's saved state.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct StageState {
+    /// The stage's [`Stage::NAME`].
+    pub name: String,
+    /// Its state, in the stage's own postcard encoding.
+    pub bytes: Vec<u8>,
+}
+
+/// Why a saved stage state cannot be restored. Every variant names the stage.
+#[derive(Debug, thiserror::Error)]
+pub enum StateError {
+    /// The bytes do not decode.
+    #[error("the state of stage {stage} does not decode")]
+    Decode {
+        /// Stage.
+        stage: &'static str,
+        /// Decoder error.
+        #[source]
+        source: postcard::Error,
+    },
+    /// The state decodes but does not fit this stream (lengths, ids, settings).
+    #[error("the state of stage {stage} does not fit this stream: {reason}")]
+    Invalid {
+        /// Stage.
+        stage: &'static str,
+        /// What does not fit.
+        reason: String,
+    },
+    /// The live matcher refused its state.
+    #[error("the state of stage {stage} does not fit the library")]
+    Matcher {
+        /// Stage.
+        stage: &'static str,
+        /// The matcher's error.
+        #[source]
+        source: AlignError,
+    },
+    /// The states are of other stages than this chain's.
+    #[error("the checkpoint holds the states of stages [{found}], this chain has [{expected}]")]
+    Chain {
+        /// Stage names of the chain.
+        expected: String,
+        /// Stage names in the checkpoint.
+        found: String,
+    },
+}
+
+impl StateError {
+    /// A state that does not fit, for `stage`.
+    pub fn invalid(stage: &'static str, reason: impl Into<String>) -> Self {
+        StateError::Invalid { stage, reason: reason.into() }
+    }
+}
+
+/// Encodes a stage state (postcard: compact, no schema in the bytes; the checkpoint file versions it).
+pub fn encode_state<T: Serialize>(state: &T) -> Vec<u8> {
+    postcard::to_allocvec(state).expect("stage states encode")
+}
+
+/// Decodes a stage state written by [`encode_state`].
+pub fn decode_state<'a, T: Deserialize<'a>>(stage: &'static str, bytes: &'a [u8]) -> Result<T, StateError> {
+    postcard::from_bytes(bytes).map_err(|source| StateError::Decode { stage, source })
+}
+
+/// A synchronous state machine without I/O: one input in, zero or more outputs appended.
+pub trait Stage: Send {
+    /// What the stage takes.
+    type In: Send;
+    /// What it gives the next stage.
+    type Out: Send;
+    /// Its name in checkpoints and errors.
+    const NAME: &'static str;
+
+    /// Takes one input and appends its outputs. Appending [`Msg::End`] ends the stream here (an error under
+    /// `input.on_error = stop`): later inputs are ignored and later stages finish.
+    fn push(&mut self, input: Self::In, out: &mut Vec<Msg<Self::Out>>);
+
+    /// An event from an earlier stage: passed on unchanged unless the stage says otherwise.
+    fn event(&mut self, event: Event, out: &mut Vec<Msg<Self::Out>>) {
+        out.push(Msg::Event(event));
+    }
+
+    /// The end of the stream ([`Ending::Finish`]): appends what the stage still holds.
+    fn finish(&mut self, out: &mut Vec<Msg<Self::Out>>) {
+        let _ = out;
+    }
+
+    /// The last stream position the stage consumed (only the first stage knows): a source resumed from a
+    /// checkpoint starts after it.
+    fn position(&self) -> Option<u64> {
+        None
+    }
+
+    /// The stage's state, for a checkpoint.
+    fn save(&self) -> Vec<u8>;
+
+    /// Restores a state saved by [`Stage::save`] into a stage freshly built for the same stream,
+    /// validating everything against the stream's mesh and settings.
+    fn restore(&mut self, bytes: &[u8]) -> Result<(), StateError>;
+}
+
+/// A stage in a chain: the stage and whether it has seen the end.
+#[derive(Debug, Clone)]
+pub struct Node<S> {
+    stage: S,
+    ended: bool,
+}
+
+impl<S: Stage> Node<S> {
+    /// A chain of one stage.
+    pub fn new(stage: S) -> Self {
+        Self { stage, ended: false }
+    }
+
+    /// The stage.
+    pub fn stage(&self) -> &S {
+        &self.stage
+    }
+
+    /// The stage, mutably.
+    pub fn stage_mut(&mut self) -> &mut S {
+        &mut self.stage
+    }
+
+    /// One message through the stage (the only place messages are interpreted, for both drivers).
+    fn handle(&mut self, msg: Msg<S::In>, out: &mut Vec<Msg<S::Out>>) {
+        if self.ended {
+            return;
+        }
+        let start = out.len();
+        match msg {
+            Msg::Data(x) => self.stage.push(x, out),
+            Msg::Event(e) => self.stage.event(e, out),
+            Msg::Checkpoint(mut m) => {
+                m.resume_after = m.resume_after.max(self.stage.position());
+                m.states.push(StageState { name: S::NAME.to_string(), bytes: self.stage.save() });
+                out.push(Msg::Checkpoint(m));
+            }
+            Msg::End(ending) => {
+                if ending == Ending::Finish {
+                    self.stage.finish(out);
+                }
+                out.push(Msg::End(ending));
+            }
+        }
+        if out[start..].iter().any(|m| matches!(m, Msg::End(_))) {
+            self.ended = true;
+        }
+    }
+}
+
+/// Stages joined in order: driven inline or one thread per stage.
+pub trait Chain: Send + Sized {
+    /// What the first stage takes.
+    type In: Send;
+    /// What the last stage gives.
+    type Out: Send;
+
+    /// Stage names, in order.
+    fn names(&self, out: &mut Vec<&'static str>);
+
+    /// One message through every stage, on this thread.
+    fn handle(&mut self, msg: Msg<Self::In>, out: &mut Vec<Msg<Self::Out>>);
+
+    /// Runs every stage on its own thread of `scope`, reading `rx`; returns the last stage's output.
+    fn spawn<'scope>(
+        self,
+        scope: &'scope Scope<'scope, '_>,
+        rx: Receiver<Msg<Self::In>>,
+        capacity: usize,
+    ) -> Receiver<Msg<Self::Out>>
+    where
+        Self: 'scope,
+        Self::In: 'scope,
+        Self::Out: 'scope;
+
+    /// Restores every stage from `states` (one per stage, in order).
+    fn restore_from(&mut self, states: &[StageState]) -> Result<(), StateError>;
+
+    /// Number of stages.
+    fn len(&self) -> usize {
+        let mut v = Vec::new();
+        self.names(&mut v);
+        v.len()
+    }
+
+    /// Whether the chain is empty (never: a chain has at least one stage).
+    fn is_empty(&self) -> bool {
+        false
+    }
+
+    /// This chain followed by `stage`.
+    fn then<S: Stage<In = Self::Out>>(self, stage: S) -> Then<Self, Node<S>> {
+        Then { first: self, second: Node::new(stage), buffer: Vec::new() }
+    }
+
+    /// Restores every stage from a checkpoint's states, checking they are this chain's stages.
+    fn restore(&mut self, states: &[StageState]) -> Result<(), StateError> {
+        let mut names = Vec::new();
+        self.names(&mut names);
+        let found: Vec<&str> = states.iter().map(|s| s.name.as_str()).collect();
+        if names != found {
+            return Err(StateError::Chain { expected: names.join(", "), found: found.join(", ") });
+        }
+        self.restore_from(states)
+    }
+}
+
+impl<S: Stage> Chain for Node<S> {
+    type In = S::In;
+    type Out = S::Out;
+
+    fn names(&self, out: &mut Vec<&'static str>) {
+        out.push(S::NAME);
+    }
+
+    fn handle(&mut self, msg: Msg<S::In>, out: &mut Vec<Msg<S::Out>>) {
+        Node::handle(self, msg, out)
+    }
+
+    fn spawn<'scope>(
+        mut self,
+        scope: &'scope Scope<'scope, '_>,
+        rx: Receiver<Msg<S::In>>,
+        capacity: usize,
+    ) -> Receiver<Msg<S::Out>>
+    where
+        Self: 'scope,
+        S::In: 'scope,
+        S::Out: 'scope,
+    {
+        let (tx, out_rx) = bounded(capacity.max(1));
+        scope.spawn(move || {
+            let mut out = Vec::new();
+            for msg in rx.iter() {
+                Node::handle(&mut self, msg, &mut out);
+                for m in out.drain(..) {
+                    if tx.send(m).is_err() {
+                        return;
+                    }
+                }
+                if self.ended {
+                    // Dropping `rx` tells the earlier stages and the source to stop.
+                    return;
+                }
+            }
+        });
+        out_rx
+    }
+
+    fn restore_from(&mut self, states: &[StageState]) -> Result<(), StateError> {
+        self.stage.restore(&states[0].bytes)
+    }
+}
+
+/// Two chains in sequence (built with [`Chain::then`]).
+#[derive(Debug)]
+pub struct Then<A: Chain, B: Chain> {
+    first: A,
+    second: B,
+    buffer: Vec<Msg<A::Out>>,
+}
+
+impl<A: Chain, B: Chain<In = A::Out>> Then<A, B> {
+    /// The first part.
+    pub fn first(&self) -> &A {
+        &self.first
+    }
+
+    /// The first part, mutably.
+    pub fn first_mut(&mut self) -> &mut A {
+        &mut self.first
+    }
+
+    /// The last part.
+    pub fn second(&self) -> &B {
+        &self.second
+    }
+
+    /// The last part, mutably.
+    pub fn second_mut(&mut self) -> &mut B {
+        &mut self.second
+    }
+}
+
+impl<A: Chain, B: Chain<In = A::Out>> Chain for Then<A, B> {
+    type In = A::In;
+    type Out = B::Out;
+
+    fn names(&self, out: &mut Vec<&'static str>) {
+        self.first.names(out);
+        self.second.names(out);
+    }
+
+    fn handle(&mut self, msg: Msg<A::In>, out: &mut Vec<Msg<B::Out>>) {
+        let mut buffer = std::mem::take(&mut self.buffer);
+        self.first.handle(msg, &mut buffer);
+        for m in buffer.drain(..) {
+            self.second.handle(m, out);
+        }
+        self.buffer = buffer;
+    }
+
+    fn spawn<'scope>(
+        self,
+        scope: &'scope Scope<'scope, '_>,
+        rx: Receiver<Msg<A::In>>,
+        capacity: usize,
+    ) -> Receiver<Msg<B::Out>>
+    where
+        Self: 'scope,
+        A::In: 'scope,
+        B::Out: 'scope,
+    {
+        let middle = self.first.spawn(scope, rx, capacity);
+        self.second.spawn(scope, middle, capacity)
+    }
+
+    fn restore_from(&mut self, states: &[StageState]) -> Result<(), StateError> {
+        let n = self.first.len();
+        self.first.restore_from(&states[..n])?;
+        self.second.restore_from(&states[n..])
+    }
+}
+
+// ---------------------------------------------------------------------------------------------------------
+// Drivers
+
+/// When the drivers insert checkpoint markers, and how a run that reaches the end of its input ends.
+#[derive(Clone, Copy)]
+pub struct RunOptions<'a> {
+    /// Bounded channel capacity between stages (threaded driver).
+    pub capacity: usize,
+    /// Insert a checkpoint marker after every this many inputs (`None`: never).
+    pub checkpoint_every: Option<u64>,
+    /// Inputs already consumed before this run (a resumed run), carried into the markers.
+    pub consumed: u64,
+    /// Asked once the input ends: [`Ending::Pause`] takes a last checkpoint instead of finishing.
+    pub ending: &'a (dyn Fn() -> Ending + Sync),
+}
+
+impl std::fmt::Debug for RunOptions<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("RunOptions")
+            .field("capacity", &self.capacity)
+            .field("checkpoint_every", &self.checkpoint_every)
+            .field("consumed", &self.consumed)
+            .finish_non_exhaustive()
+    }
+}
+
+fn finish_always() -> Ending {
+    Ending::Finish
+}
+
+impl Default for RunOptions<'_> {
+    fn default() -> Self {
+        Self { capacity: 16, checkpoint_every: None, consumed: 0, ending: &finish_always }
+    }
+}
+
+/// The messages a driver feeds the first stage: the inputs, a marker after every `checkpoint_every`
+/// inputs, and the end (a checkpoint first when it is a pause).
+fn head<'a, T: 'a>(inputs: impl Iterator<Item = T> + 'a, options: RunOptions<'a>) -> impl Iterator<Item = Msg<T>> + 'a {
+    let mut consumed = options.consumed;
+    let mut since = 0u64;
+    let mut inputs = inputs.fuse();
+    let mut queue: VecDeque<Msg<T>> = VecDeque::new();
+    let mut done = false;
+    std::iter::from_fn(move || {
+        if let Some(m) = queue.pop_front() {
+            return Some(m);
+        }
+        if done {
+            return None;
+        }
+        match inputs.next() {
+            Some(x) => {
+                consumed += 1;
+                since += 1;
+                if options.checkpoint_every.is_some_and(|every| since >= every) {
+                    since = 0;
+                    queue.push_back(Msg::Checkpoint(Box::new(Marker { consumed, ..Marker::default() })));
+                }
+                Some(Msg::Data(x))
+            }
+            None => {
+                done = true;
+                let ending = (options.ending)();
+                if ending == Ending::Pause {
+                    queue.push_back(Msg::End(ending));
+                    return Some(Msg::Checkpoint(Box::new(Marker { consumed, ..Marker::default() })));
+                }
+                Some(Msg::End(ending))
+            }
+        }
+    })
+}
+
+/// Runs `inputs` through `chain` on this thread; `sink` gets every output message in order, the last one
+/// being [`Msg::End`]. A sink error stops the run and is returned.
+pub fn run_inline<C, I, E>(
+    chain: &mut C,
+    inputs: I,
+    options: RunOptions<'_>,
+    mut sink: impl FnMut(Msg<C::Out>) -> Result<(), E>,
+) -> Result<(), E>
+where
+    C: Chain,
+    I: IntoIterator<Item = C::In>,
+{
+    let mut out = Vec::new();
+    for msg in head(inputs.into_iter(), options) {
+        chain.handle(msg, &mut out);
+        let mut ended = false;
+        for m in out.drain(..) {
+            ended |= matches!(m, Msg::End(_));
+            sink(m)?;
+        }
+        if ended {
+            break;
+        }
+    }
+    Ok(())
+}
+
+/// As [`run_inline`], one thread per stage (and one for the source) joined by bounded channels of
+/// `options.capacity`: a slow sink slows the source, nothing queues without bound. `sink` runs on the
+/// calling thread; if it fails, the stages wind down and its error is returned.
+pub fn run_threaded<C, I, E>(
+    chain: C,
+    inputs: I,
+    options: RunOptions<'_>,
+    mut sink: impl FnMut(Msg<C::Out>) -> Result<(), E>,
+) -> Result<(), E>
+where
+    C: Chain,
+    I: IntoIterator<Item = C::In> + Send,
+    I::IntoIter: Send,
+{
+    let capacity = options.capacity.max(1);
+    std::thread::scope(|scope| {
+        let (tx, rx) = bounded(capacity);
+        scope.spawn(move || {
+            for msg in head(inputs.into_iter(), options) {
+                if tx.send(msg).is_err() {
+                    return;
+                }
+            }
+        });
+        // Owned here, so that an early return (sink error) drops it and unblocks the stages.
+        let out = chain.spawn(scope, rx, capacity);
+        for m in out.iter() {
+            let ended = matches!(m, Msg::End(_));
+            sink(m)?;
+            if ended {
+                break;
+            }
+        }
+        Ok(())
+    })
+}
+
+/// Only the events of a chain's output (drops markers and the end).
+pub fn events_only<E>(mut sink: impl FnMut(Event) -> Result<(), E>) -> impl FnMut(Msg<Infallible>) -> Result<(), E> {
+    move |m| match m {
+        Msg::Event(e) => sink(e),
+        Msg::Data(never) => match never {},
+        Msg::Checkpoint(_) | Msg::End(_) => Ok(()),
+    }
+}
+
+/// A stage that shows every data item to `observe` and passes it on (batch dumps of strain and labels).
+pub struct Tap<T, F> {
+    observe: F,
+    _item: std::marker::PhantomData<fn(T)>,
+}
+
+impl<T, F: FnMut(&T)> Tap<T, F> {
+    /// A tap calling `observe`.
+    pub fn new(observe: F) -> Self {
+        Self { observe, _item: std::marker::PhantomData }
+    }
+}
+
+impl<T: Send, F: FnMut(&T) + Send> Stage for Tap<T, F> {
+    type In = T;
+    type Out = T;
+    const NAME: &'static str = "tap";
+
+    fn push(&mut self, input: T, out: &mut Vec<Msg<T>>) {
+        (self.observe)(&input);
+        out.push(Msg::Data(input));
+    }
+
+    fn save(&self) -> Vec<u8> {
+        Vec::new()
+    }
+
+    fn restore(&mut self, _bytes: &[u8]) -> Result<(), StateError> {
+        Ok(())
+    }
+}
+
+// ---------------------------------------------------------------------------------------------------------
+// The stages
+
 /// Why the pipeline cannot start.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum PipelineError {
@@ -110,19 +659,8 @@ pub enum PipelineError {
     Labels(#[from] LabelError),
 }
 
-/// One output of the front stage (an input gives one, or with resampling zero or several).
-#[derive(Debug, Clone, PartialEq)]
-pub enum FrontOutput {
-    /// A frame's strain.
-    Strain(StrainFrame),
-    /// An event to pass through (errors, gaps).
-    Event(Event),
-    /// An error under `on_error = stop`: the event, then the stream ends.
-    Stop(Event),
-}
-
 /// Frame checks and strain.
-#[derive(Debug, Clone, Serialize, Deserialize)]
+#[derive(Debug, Clone)]
 pub struct FrontStage {
     topology: Topology,
     strain: StrainStage,
@@ -135,6 +673,17 @@ pub struct FrontStage {
     last_time: Option<f64>,
     /// Frames rejected so far.
     pub errors: u64,
+}
+
+/// What a checkpoint keeps of the front stage.
+#[derive(Serialize, Deserialize)]
+struct FrontState {
+    previous: Option<Vec<Vec3>>,
+    resampler: Option<Resampler>,
+    last_index: Option<u64>,
+    last_position: Option<u64>,
+    last_time: Option<f64>,
+    errors: u64,
 }
 
 impl FrontStage {
@@ -152,17 +701,28 @@ impl FrontStage {
         }
     }
 
+    /// Index of the last frame accepted.
+    pub fn last_frame(&self) -> Option<u64> {
+        self.last_index
+    }
+
+    fn reject(&mut self, origin: String, message: String, out: &mut Vec<Msg<StrainFrame>>) {
+        self.errors += 1;
+        out.push(Msg::Event(Event::FrameError { origin, message }));
+        if self.on_error == OnError::Stop {
+            out.push(Msg::End(Ending::Finish));
+        }
+    }
+}
+
+impl Stage for FrontStage {
+    type In = Input;
+    type Out = StrainFrame;
+    const NAME: &'static str = "front";
+
     /// Checks and processes one input. A frame gives its strain; with resampling it gives the strain of
     /// every resampled frame it completes (zero or more).
-    pub fn push(&mut self, input: Input) -> Vec<FrontOutput> {
-        let reject = |this: &mut Self, origin: String, message: String| {
-            this.errors += 1;
-            let ev = Event::FrameError { origin, message };
-            vec![match this.on_error {
-                OnError::Skip => FrontOutput::Event(ev),
-                OnError::Stop => FrontOutput::Stop(ev),
-            }]
-        };
+    fn push(&mut self, input: Input, out: &mut Vec<Msg<StrainFrame>>) {
         match input {
             Input::Frame(frame) => {
                 if let Some(prev) = self.last_index
@@ -170,73 +730,110 @@ impl FrontStage {
                 {
                     let err =
                         FrameError::OutOfOrder { origin: frame.origin.clone(), index: frame.index, previous: prev };
-                    return reject(self, frame.origin, err.to_string());
+                    return self.reject(frame.origin, err.to_string(), out);
                 }
                 if let Err(err) = self.topology.check_frame(&frame) {
-                    return reject(self, frame.origin.clone(), err.to_string());
+                    return self.reject(frame.origin.clone(), err.to_string(), out);
                 }
                 self.last_index = Some(frame.index);
                 self.last_position = self.last_position.max(Some(frame.index));
                 self.last_time = Some(frame.time);
                 match &mut self.resampler {
-                    None => vec![FrontOutput::Strain(self.strain.push(&frame))],
-                    Some(r) => r.push(frame).iter().map(|f| FrontOutput::Strain(self.strain.push(f))).collect(),
+                    None => out.push(Msg::Data(self.strain.push(&frame))),
+                    Some(r) => out.extend(r.push(frame).iter().map(|f| Msg::Data(self.strain.push(f)))),
                 }
             }
             Input::Error { origin, message, position } => {
                 if position.is_some() {
                     self.last_position = self.last_position.max(position);
                 }
-                reject(self, origin, message)
+                self.reject(origin, message, out)
             }
-            Input::Gap { after_number, missing } => vec![FrontOutput::Event(Event::Gap { after_number, missing })],
+            Input::Gap { after_number, missing } => out.push(Msg::Event(Event::Gap { after_number, missing })),
         }
+    }
+
+    fn position(&self) -> Option<u64> {
+        self.last_position
+    }
+
+    fn save(&self) -> Vec<u8> {
+        encode_state(&FrontState {
+            previous: self.strain.previous().map(<[Vec3]>::to_vec),
+            resampler: self.resampler.clone(),
+            last_index: self.last_index,
+            last_position: self.last_position,
+            last_time: self.last_time,
+            errors: self.errors,
+        })
+    }
+
+    fn restore(&mut self, bytes: &[u8]) -> Result<(), StateError> {
+        let s: FrontState = decode_state(Self::NAME, bytes)?;
+        let bad = |r: &str| Err(StateError::invalid(Self::NAME, r));
+        if let Some(p) = &s.previous {
+            if p.len() != self.topology.vertex_count() {
+                return bad(&format!(
+                    "{} previous positions for a mesh of {} vertices",
+                    p.len(),
+                    self.topology.vertex_count()
+                ));
+            }
+            if p.iter().flatten().any(|x| !x.is_finite()) {
+                return bad("a previous position is not finite");
+            }
+        }
+        if s.previous.is_some() != s.last_index.is_some() && self.resampler.is_none() {
+            return bad("the previous frame and the last index disagree");
+        }
+        if s.resampler.is_some() != self.resampler.is_some() {
+            return bad("resampling is configured differently");
+        }
+        if s.last_index > s.last_position || s.last_time.is_some_and(|t| !t.is_finite()) {
+            return bad("the stream position is inconsistent");
+        }
+        self.strain.restore_previous(s.previous);
+        self.resampler = s.resampler;
+        self.last_index = s.last_index;
+        self.last_position = s.last_position;
+        self.last_time = s.last_time;
+        self.errors = s.errors;
+        Ok(())
     }
 }
 
-/// Segments, key frames and per-frame events.
-#[derive(Debug, Clone, Serialize, Deserialize)]
+impl Stage for Labeler {
+    type In = StrainFrame;
+    type Out = LabelFrame;
+    const NAME: &'static str = "labels";
+
+    fn push(&mut self, input: StrainFrame, out: &mut Vec<Msg<LabelFrame>>) {
+        out.push(Msg::Data(Labeler::push(self, input)));
+    }
+
+    fn save(&self) -> Vec<u8> {
+        encode_state(&self.state())
+    }
+
+    fn restore(&mut self, bytes: &[u8]) -> Result<(), StateError> {
+        let s = decode_state(Self::NAME, bytes)?;
+        self.restore_state(s).map_err(|r| StateError::invalid(Self::NAME, r))
+    }
+}
+
+/// Segments, key frames and per-frame events; the end-of-stream summary.
+#[derive(Debug, Clone)]
 pub struct SegmentStage {
     segmenter: Segmenter,
     frame_events: bool,
+    /// Frame errors that passed (the summary's count).
+    errors: u64,
 }
 
 impl SegmentStage {
     /// A segment stage for `topology`.
     pub fn new(topology: &Topology, config: &Config) -> Self {
-        Self { segmenter: Segmenter::new(topology, &config.segments), frame_events: config.events.frames }
-    }
-
-    /// Events of one labelled frame.
-    pub fn push(&mut self, frame: &LabelFrame) -> Vec<Event> {
-        let mut events = Vec::new();
-        if self.frame_events {
-            events.push(Event::Frame {
-                frame: frame.index,
-                time: frame.time,
-                sigma: frame.sigma,
-                threshold: frame.threshold,
-                deformed: frame.deformed_count,
-                degenerate: frame.counts.degenerate,
-                capped: frame.counts.capped,
-            });
-        }
-        events.extend(self.segmenter.push(frame));
-        events
-    }
-
-    /// Events at the end of the stream (open segments end, pending key frames are emitted).
-    pub fn finish(&mut self, errors: u64) -> Vec<Event> {
-        let mut events = self.segmenter.finish();
-        let c = self.segmenter.counters();
-        events.push(Event::Summary {
-            frames: c.frames,
-            key_frames: c.key_frames,
-            segments: c.significant,
-            noise_segments: c.noise,
-            errors,
-        });
-        events
+        Self { segmenter: Segmenter::new(topology, &config.segments), frame_events: config.events.frames, errors: 0 }
     }
 
     /// The segmenter.
@@ -250,13 +847,67 @@ impl SegmentStage {
     }
 }
 
+#[derive(Serialize, Deserialize)]
+struct SegmentStageState {
+    segmenter: crate::segment::SegmenterState,
+    errors: u64,
+}
+
+impl Stage for SegmentStage {
+    type In = LabelFrame;
+    type Out = Infallible;
+    const NAME: &'static str = "segments";
+
+    fn push(&mut self, frame: LabelFrame, out: &mut Vec<Msg<Infallible>>) {
+        if self.frame_events {
+            out.push(Msg::Event(Event::Frame {
+                frame: frame.index,
+                time: frame.time,
+                sigma: frame.sigma,
+                threshold: frame.threshold,
+                deformed: frame.deformed_count,
+                degenerate: frame.counts.degenerate,
+                capped: frame.counts.capped,
+            }));
+        }
+        out.extend(self.segmenter.push(&frame).into_iter().map(Msg::Event));
+    }
+
+    fn event(&mut self, event: Event, out: &mut Vec<Msg<Infallible>>) {
+        self.errors += matches!(event, Event::FrameError { .. }) as u64;
+        out.push(Msg::Event(event));
+    }
+
+    /// Open segments end, pending key frames are emitted, and the summary follows.
+    fn finish(&mut self, out: &mut Vec<Msg<Infallible>>) {
+        out.extend(self.segmenter.finish().into_iter().map(Msg::Event));
+        let c = self.segmenter.counters();
+        out.push(Msg::Event(Event::Summary {
+            frames: c.frames,
+            key_frames: c.key_frames,
+            segments: c.significant,
+            noise_segments: c.noise,
+            errors: self.errors,
+        }));
+    }
+
+    fn save(&self) -> Vec<u8> {
+        encode_state(&SegmentStageState { segmenter: self.segmenter.state(), errors: self.errors })
+    }
+
+    fn restore(&mut self, bytes: &[u8]) -> Result<(), StateError> {
+        let s: SegmentStageState = decode_state(Self::NAME, bytes)?;
+        self.segmenter.restore_state(s.segmenter).map_err(|r| StateError::invalid(Self::NAME, r))?;
+        self.errors = s.errors;
+        Ok(())
+    }
+}
+
 /// Stages after segmentation: each key frame gets its codebook label (nearest centre of its projected
 /// embedding), then the live matcher scores the recent key frames against every reference and a `match`
 /// event follows the key frame. Without a codebook it passes events through unchanged.
-#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default)]
 pub struct PostStage {
-    /// The codebook (not checkpointed: it is reloaded from its file).
-    #[serde(skip)]
     codebook: Option<Arc<Codebook>>,
     matcher: Option<LiveMatcher>,
     embeddings: bool,
@@ -266,19 +917,24 @@ pub struct PostStage {
     window: usize,
 }
 
+#[derive(Serialize, Deserialize)]
+struct PostState {
+    matcher: Option<LiveMatcher>,
+    live_frames: VecDeque<(usize, u64)>,
+}
+
 impl PostStage {
     /// A post stage matching against the references of `codebook`, with `[alignment]` and `[matching]`.
     pub fn with_codebook(codebook: Arc<Codebook>, config: &Config) -> Result<Self, AlignError> {
-        let embeddings = config.alignment.symbols == "embeddings";
+        let embeddings = config.alignment.symbols == SymbolKind::Embeddings;
         let scoring = Scoring::from_settings(&codebook.centres, &config.alignment)?;
         let references = codebook
             .references
             .iter()
             .map(|r| LiveReference { name: r.name.clone(), symbols: reference_symbols(r, embeddings) })
             .collect();
-        let normalisation = config.alignment.normalize.parse::<Normalisation>().unwrap_or(Normalisation::Geometric);
         let matcher = LiveMatcher::new(references, scoring, config.matching.window, config.matching.top)?
-            .with_normalisation(normalisation);
+            .with_normalisation(config.alignment.normalize);
         Ok(Self {
             codebook: Some(codebook),
             matcher: Some(matcher),
@@ -288,16 +944,11 @@ impl PostStage {
         })
     }
 
-    /// Re-attaches the codebook after a checkpoint was loaded.
-    pub fn attach_codebook(&mut self, codebook: Arc<Codebook>) {
-        self.codebook = Some(codebook);
-    }
-
-    /// Passes `event` on, labelling key frames and adding match events when a codebook is loaded.
-    pub fn push(&mut self, event: Event) -> Vec<Event> {
-        let Event::KeyFrame(mut kf) = event else { return vec![event] };
+    /// Labels a key frame and scores it; other events pass unchanged.
+    fn label_and_match(&mut self, event: Event, out: &mut Vec<Msg<Infallible>>) {
+        let Event::KeyFrame(mut kf) = event else { return out.push(Msg::Event(event)) };
         let (Some(codebook), Some(matcher)) = (&self.codebook, &mut self.matcher) else {
-            return vec![Event::KeyFrame(kf)];
+            return out.push(Msg::Event(Event::KeyFrame(kf)));
         };
         let label = codebook.label(&kf.graph);
         let symbol = if self.embeddings {
@@ -309,7 +960,7 @@ impl PostStage {
         kf.label_distance = Some(label.distance);
         kf.embedding = Some(label.embedding);
         let (frame, time) = (kf.frame, kf.time);
-        let mut out = vec![Event::KeyFrame(kf)];
+        out.push(Msg::Event(Event::KeyFrame(kf)));
         let position = matcher.pushed();
         match matcher.push(symbol) {
             Ok(update) => {
@@ -337,11 +988,53 @@ impl PostStage {
                     })
                     .collect();
                 let window = (update.key_frame + 1 - update.window_start) as u32;
-                out.push(Event::Match { frame, time, window, best });
+                out.push(Msg::Event(Event::Match { frame, time, window, best }));
             }
-            Err(e) => out.push(Event::FrameError { origin: format!("key frame {frame}"), message: e.to_string() }),
+            Err(e) => out.push(Msg::Event(Event::FrameError {
+                origin: format!("key frame {frame}"),
+                message: e.to_string(),
+            })),
         }
-        out
+    }
+}
+
+impl Stage for PostStage {
+    type In = Infallible;
+    type Out = Infallible;
+    const NAME: &'static str = "post";
+
+    fn push(&mut self, input: Infallible, _out: &mut Vec<Msg<Infallible>>) {
+        match input {}
+    }
+
+    fn event(&mut self, event: Event, out: &mut Vec<Msg<Infallible>>) {
+        self.label_and_match(event, out)
+    }
+
+    fn save(&self) -> Vec<u8> {
+        encode_state(&PostState { matcher: self.matcher.clone(), live_frames: self.live_frames.clone() })
+    }
+
+    fn restore(&mut self, bytes: &[u8]) -> Result<(), StateError> {
+        let s: PostState = decode_state(Self::NAME, bytes)?;
+        match (&self.matcher, &s.matcher) {
+            (None, None) => {}
+            (Some(now), Some(saved)) => {
+                let names = |m: &LiveMatcher| m.references().iter().map(|r| r.name.clone()).collect::<Vec<_>>();
+                if names(now) != names(saved) || now.window() != saved.window() {
+                    return Err(StateError::invalid(Self::NAME, "the library's references or window differ"));
+                }
+            }
+            _ => return Err(StateError::invalid(Self::NAME, "the state was saved with a library and used without")),
+        }
+        if s.live_frames.len() > s.matcher.as_ref().map_or(0, |m| m.pushed())
+            || s.live_frames.iter().zip(s.live_frames.iter().skip(1)).any(|(a, b)| b.0 <= a.0 || b.1 <= a.1)
+        {
+            return Err(StateError::invalid(Self::NAME, "the live key frames are not in order"));
+        }
+        self.matcher = s.matcher;
+        self.live_frames = s.live_frames;
+        Ok(())
     }
 }
 
@@ -354,14 +1047,23 @@ pub fn reference_symbols(r: &ReferenceSequence, embeddings: bool) -> Vec<Symbol>
     }
 }
 
-/// The whole pipeline, driven directly.
-#[derive(Debug, Clone, Serialize, Deserialize)]
+// ---------------------------------------------------------------------------------------------------------
+// The standard chain
+
+/// The standard chain: front → labels → segments → post.
+pub type StandardChain = Then<Then<Then<Node<FrontStage>, Node<Labeler>>, Node<SegmentStage>>, Node<PostStage>>;
+
+/// The standard stages, before they are chained (batch jobs insert taps between them).
+#[derive(Debug, Clone)]
 pub struct Pipeline {
-    front: FrontStage,
-    labels: Labeler,
-    segments: SegmentStage,
-    post: PostStage,
-    stopped: bool,
+    /// Frame checks and strain.
+    pub front: FrontStage,
+    /// σ and labels.
+    pub labels: Labeler,
+    /// Segments and key frames.
+    pub segments: SegmentStage,
+    /// Codebook labels and matching.
+    pub post: PostStage,
 }
 
 impl Pipeline {
@@ -382,7 +1084,6 @@ impl Pipeline {
             labels,
             segments: SegmentStage::new(topology, config),
             post: PostStage::default(),
-            stopped: false,
         }
     }
 
@@ -391,367 +1092,33 @@ impl Pipeline {
         self.post = post;
     }
 
-    /// Whether an error under `on_error = stop` has ended the stream.
-    pub fn stopped(&self) -> bool {
-        self.stopped
+    /// The stages as one chain.
+    pub fn into_chain(self) -> StandardChain {
+        Node::new(self.front).then(self.labels).then(self.segments).then(self.post)
     }
 
-    /// The segment stage (counters, pending key frames).
-    pub fn segments(&self) -> &SegmentStage {
-        &self.segments
+    /// Runs every input through the chain on this thread and returns all events (tests, batch jobs).
+    pub fn run(self, inputs: impl IntoIterator<Item = Input>) -> Vec<Event> {
+        let mut events = Vec::new();
+        let _ = run_inline(&mut self.into_chain(), inputs, RunOptions::default(), events_only(|e| {
+            events.push(e);
+            Ok::<(), Infallible>(())
+        }));
+        events
     }
 
-    /// The segment stage, mutably (to record finished segments in batch commands).
-    pub fn segments_mut(&mut self) -> &mut SegmentStage {
-        &mut self.segments
-    }
-
-    /// Processes one input; returns its events. After a stop, inputs are ignored.
-    pub fn push(&mut self, input: Input) -> Vec<Event> {
-        self.push_observed(input, &mut |_| {})
-    }
-
-    /// As [`Pipeline::push`], showing `observe` each frame's strain and labels on the way (batch dumps).
-    pub fn push_observed(&mut self, input: Input, observe: &mut dyn FnMut(Observed<'_>)) -> Vec<Event> {
-        if self.stopped {
-            return Vec::new();
-        }
-        let mut out = Vec::new();
-        for front in self.front.push(input) {
-            match front {
-                FrontOutput::Strain(s) => {
-                    observe(Observed::Strain(&s));
-                    let l = self.labels.push(s);
-                    observe(Observed::Labels(&l));
-                    for e in self.segments.push(&l) {
-                        out.extend(self.post.push(e));
-                    }
-                }
-                FrontOutput::Event(e) => out.extend(self.post.push(e)),
-                FrontOutput::Stop(e) => {
-                    out.extend(self.post.push(e));
-                    self.stopped = true;
-                }
-            }
-        }
-        out
-    }
-
-    /// Ends the stream.
-    pub fn finish(&mut self) -> Vec<Event> {
-        let mut out = Vec::new();
-        for e in self.segments.finish(self.front.errors) {
-            out.extend(self.post.push(e));
-        }
-        out
+    /// Runs the chain one thread per stage with channels of `capacity`; `sink` gets every event in order.
+    pub fn run_threaded<I, E>(self, inputs: I, capacity: usize, sink: impl FnMut(Event) -> Result<(), E>) -> Result<(), E>
+    where
+        I: IntoIterator<Item = Input> + Send,
+        I::IntoIter: Send,
+    {
+        let options = RunOptions { capacity, ..RunOptions::default() };
+        run_threaded(self.into_chain(), inputs, options, events_only(sink))
     }
 }
 
-/// Runs every input through `pipeline` directly and returns all events (tests, batch commands).
-pub fn run_direct(mut pipeline: Pipeline, inputs: impl IntoIterator<Item = Input>) -> Vec<Event> {
-    let mut events = Vec::new();
-    for input in inputs {
-        events.extend(pipeline.push(input));
-        if pipeline.stopped() {
-            break;
-        }
-    }
-    events.extend(pipeline.finish());
-    events
-}
-
-/// The whole pipeline's state at a frame boundary: what a checkpoint holds.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct PipelineState {
-    /// Format version of the state (bumped on incompatible changes).
-    pub version: u32,
-    /// Last stream position the state includes (`None` before any): a resumed source starts after it.
-    pub last_position: Option<u64>,
-    /// Stream inputs consumed (frames and errors), for resuming the source.
-    pub consumed: u64,
-    /// The stages.
-    pub pipeline: Pipeline,
-}
-
-/// Version of [`PipelineState`].
-pub const STATE_VERSION: u32 = 1;
-
-impl Pipeline {
-    /// Index of the last frame accepted by the front stage.
-    pub fn last_frame(&self) -> Option<u64> {
-        self.front.last_index
-    }
-
-    /// The post stage, mutably (to re-attach a codebook after loading a checkpoint).
-    pub fn post_mut(&mut self) -> &mut PostStage {
-        &mut self.post
-    }
-}
-
-/// What the threaded runtime hands its sink, in stream order.
-#[derive(Debug, Clone)]
-pub enum RunOutput {
-    /// An event.
-    Event(Event),
-    /// A consistent snapshot of every stage after the same input (every `checkpoint_every` frames, and at
-    /// the end of input when it was not a true end of stream).
-    Checkpoint(Box<PipelineState>),
-    /// The last output: how the run ended.
-    Ended(Ending),
-}
-
-/// How the threaded runtime ends.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Ending {
-    /// The input is complete: open segments end, pending key frames are emitted, a summary follows.
-    Finish,
-    /// The input pauses (shutdown with a state file): a last checkpoint is taken instead of finishing, so
-    /// that a resumed run continues the event log exactly.
-    Pause,
-}
-
-/// A checkpoint marker on its way through the stages, each adding its own state.
-struct Marker {
-    last_position: Option<u64>,
-    consumed: u64,
-    front: FrontStage,
-    labels: Option<Labeler>,
-    segments: Option<SegmentStage>,
-}
-
-impl Marker {
-    fn complete(self, post: &PostStage) -> Box<PipelineState> {
-        Box::new(PipelineState {
-            version: STATE_VERSION,
-            last_position: self.last_position,
-            consumed: self.consumed,
-            pipeline: Pipeline {
-                front: self.front,
-                labels: self.labels.expect("the label stage fills the marker"),
-                segments: self.segments.expect("the segment stage fills the marker"),
-                post: post.clone(),
-                stopped: false,
-            },
-        })
-    }
-}
-
-enum StrainMsg {
-    Strain(StrainFrame),
-    Event(Event),
-    Checkpoint(Box<Marker>),
-    End { errors: u64, ending: Ending, marker: Option<Box<Marker>> },
-}
-
-enum LabelMsg {
-    Labels(LabelFrame),
-    Event(Event),
-    Checkpoint(Box<Marker>),
-    End { errors: u64, ending: Ending, marker: Option<Box<Marker>> },
-}
-
-enum SegMsg {
-    Event(Event),
-    Checkpoint(Box<Marker>),
-    End { ending: Ending, marker: Option<Box<Marker>> },
-}
-
-/// Runs the pipeline one thread per stage, connected by bounded channels of `capacity` (back-pressure: a
-/// slow sink slows the source, nothing queues without bound). `sink` is called on the calling thread for
-/// every event, in order; if it returns an error the stages wind down and the error is returned.
-pub fn run_threaded<I, S, E>(pipeline: Pipeline, inputs: I, capacity: usize, mut sink: S) -> Result<(), E>
-where
-    I: IntoIterator<Item = Input> + Send,
-    I::IntoIter: Send,
-    S: FnMut(Event) -> Result<(), E>,
-{
-    let options = RunOptions { capacity, checkpoint_every: None, consumed: 0 };
-    run_threaded_with(pipeline, inputs, options, &|| Ending::Finish, |out| match out {
-        RunOutput::Event(e) => sink(e),
-        RunOutput::Checkpoint(_) | RunOutput::Ended(_) => Ok(()),
-    })
-}
-
-/// Options of [`run_threaded_with`].
-#[derive(Debug, Clone, Copy)]
-pub struct RunOptions {
-    /// Bounded channel capacity between stages.
-    pub capacity: usize,
-    /// Take a checkpoint every this many frames (`None`: never).
-    pub checkpoint_every: Option<u64>,
-    /// Inputs already consumed before this run (a resumed run), carried into the checkpoints.
-    pub consumed: u64,
-}
-
-/// As [`run_threaded`], with checkpoints: the front stage inserts a marker after every
-/// `checkpoint_every` frames; each stage adds its state to the marker as it passes, so the snapshot the sink
-/// receives is consistent (every stage after the same input) and comes after exactly the events that input
-/// produced. `ending()` is asked once the input ends: [`Ending::Pause`] takes a last checkpoint instead of
-/// finishing the stream.
-pub fn run_threaded_with<I, S, E>(
-    pipeline: Pipeline,
-    inputs: I,
-    options: RunOptions,
-    ending: &(dyn Fn() -> Ending + Sync),
-    mut sink: S,
-) -> Result<(), E>
-where
-    I: IntoIterator<Item = Input> + Send,
-    I::IntoIter: Send,
-    S: FnMut(RunOutput) -> Result<(), E>,
-{
-    let cap = options.capacity.max(1);
-    let Pipeline { mut front, mut labels, mut segments, mut post, .. } = pipeline;
-    let (in_tx, in_rx): (Sender<Input>, Receiver<Input>) = bounded(cap);
-    let (strain_tx, strain_rx) = bounded::<StrainMsg>(cap);
-    let (label_tx, label_rx) = bounded::<LabelMsg>(cap);
-    let (seg_tx, seg_rx) = bounded::<SegMsg>(cap);
-    let (out_tx, out_rx) = bounded::<Option<RunOutput>>(cap);
-    let marker = |front: &FrontStage, consumed: u64| {
-        Box::new(Marker {
-            last_position: front.last_position,
-            consumed,
-            front: front.clone(),
-            labels: None,
-            segments: None,
-        })
-    };
-    std::thread::scope(|scope| {
-        // Owned by this closure, so that an early return (sink error) drops it and unblocks the stages.
-        let out_rx = out_rx;
-        scope.spawn(move || {
-            for input in inputs {
-                if in_tx.send(input).is_err() {
-                    break;
-                }
-            }
-        });
-        scope.spawn(move || {
-            let mut consumed = options.consumed;
-            let mut frames_since = 0u64;
-            let mut stopped = false;
-            'inputs: for input in in_rx.iter() {
-                consumed += 1;
-                for out in front.push(input) {
-                    let (msg, is_frame) = match out {
-                        FrontOutput::Strain(s) => (StrainMsg::Strain(s), true),
-                        FrontOutput::Event(e) => (StrainMsg::Event(e), false),
-                        FrontOutput::Stop(e) => {
-                            let _ = strain_tx.send(StrainMsg::Event(e));
-                            stopped = true;
-                            break 'inputs;
-                        }
-                    };
-                    if strain_tx.send(msg).is_err() {
-                        return;
-                    }
-                    frames_since += is_frame as u64;
-                }
-                if let Some(every) = options.checkpoint_every
-                    && frames_since >= every
-                {
-                    frames_since = 0;
-                    if strain_tx.send(StrainMsg::Checkpoint(marker(&front, consumed))).is_err() {
-                        return;
-                    }
-                }
-            }
-            let how = if stopped { Ending::Finish } else { ending() };
-            let marker = (how == Ending::Pause).then(|| marker(&front, consumed));
-            let _ = strain_tx.send(StrainMsg::End { errors: front.errors, ending: how, marker });
-        });
-        scope.spawn(move || {
-            for msg in strain_rx.iter() {
-                let out = match msg {
-                    StrainMsg::Strain(s) => LabelMsg::Labels(labels.push(s)),
-                    StrainMsg::Event(e) => LabelMsg::Event(e),
-                    StrainMsg::Checkpoint(mut m) => {
-                        m.labels = Some(labels.clone());
-                        LabelMsg::Checkpoint(m)
-                    }
-                    StrainMsg::End { errors, ending, mut marker } => {
-                        if let Some(m) = &mut marker {
-                            m.labels = Some(labels.clone());
-                        }
-                        LabelMsg::End { errors, ending, marker }
-                    }
-                };
-                if label_tx.send(out).is_err() {
-                    return;
-                }
-            }
-        });
-        scope.spawn(move || {
-            for msg in label_rx.iter() {
-                let events = match msg {
-                    LabelMsg::Labels(l) => segments.push(&l),
-                    LabelMsg::Event(e) => vec![e],
-                    LabelMsg::Checkpoint(mut m) => {
-                        m.segments = Some(segments.clone());
-                        if seg_tx.send(SegMsg::Checkpoint(m)).is_err() {
-                            return;
-                        }
-                        continue;
-                    }
-                    LabelMsg::End { errors, ending, mut marker } => {
-                        if ending == Ending::Finish {
-                            for e in segments.finish(errors) {
-                                if seg_tx.send(SegMsg::Event(e)).is_err() {
-                                    return;
-                                }
-                            }
-                        }
-                        if let Some(m) = &mut marker {
-                            m.segments = Some(segments.clone());
-                        }
-                        let _ = seg_tx.send(SegMsg::End { ending, marker });
-                        return;
-                    }
-                };
-                for e in events {
-                    if seg_tx.send(SegMsg::Event(e)).is_err() {
-                        return;
-                    }
-                }
-            }
-        });
-        scope.spawn(move || {
-            for msg in seg_rx.iter() {
-                match msg {
-                    SegMsg::Event(e) => {
-                        for out in post.push(e) {
-                            if out_tx.send(Some(RunOutput::Event(out))).is_err() {
-                                return;
-                            }
-                        }
-                    }
-                    SegMsg::Checkpoint(m) => {
-                        if out_tx.send(Some(RunOutput::Checkpoint(m.complete(&post)))).is_err() {
-                            return;
-                        }
-                    }
-                    SegMsg::End { ending, marker } => {
-                        if let Some(m) = marker
-                            && out_tx.send(Some(RunOutput::Checkpoint(m.complete(&post)))).is_err()
-                        {
-                            return;
-                        }
-                        if out_tx.send(Some(RunOutput::Ended(ending))).is_err() {
-                            return;
-                        }
-                        let _ = out_tx.send(None);
-                        return;
-                    }
-                }
-            }
-        });
-        for msg in out_rx.iter() {
-            match msg {
-                Some(out) => sink(out)?,
-                None => break,
-            }
-        }
-        drop(out_rx);
-        Ok(())
-    })
+/// Runs every input through `pipeline` on this thread and returns all events.
+pub fn run_direct(pipeline: Pipeline, inputs: impl IntoIterator<Item = Input>) -> Vec<Event> {
+    pipeline.run(inputs)
 }

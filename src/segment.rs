@@ -541,6 +541,95 @@ impl Segmenter {
     }
 }
 
+/// What a checkpoint keeps of a [`Segmenter`]: everything but the topology and the settings (rebuilt from
+/// the stream) and the scratch buffers. Triangle assignments are stored as `id + 1` (0 = rigid) so that
+/// they encode in one or two bytes each.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SegmenterState {
+    prev_segment: Vec<u64>,
+    segments: Vec<Segment>,
+    live: Vec<SegmentId>,
+    pending: Vec<PendingKeyFrame>,
+    next_id: SegmentId,
+    last_frame: Option<u64>,
+    counters: SegmentCounters,
+    record_finished: bool,
+    finished: Vec<Segment>,
+}
+
+impl Segmenter {
+    /// The state to checkpoint.
+    pub fn state(&self) -> SegmenterState {
+        SegmenterState {
+            prev_segment: self.prev_segment.iter().map(|&s| if s == NONE { 0 } else { s + 1 }).collect(),
+            segments: self.segments.values().cloned().collect(),
+            live: self.live.clone(),
+            pending: self.pending.iter().cloned().collect(),
+            next_id: self.next_id,
+            last_frame: self.last_frame,
+            counters: self.counters,
+            record_finished: self.record_finished,
+            finished: self.finished.clone(),
+        }
+    }
+
+    /// Restores a state from [`Segmenter::state`] into a segmenter built for the same mesh, checking every
+    /// length and id against it.
+    pub fn restore_state(&mut self, state: SegmenterState) -> Result<(), String> {
+        let n = self.topology.triangle_count();
+        if state.prev_segment.len() != n {
+            return Err(format!("{} triangle assignments for a mesh of {n} triangles", state.prev_segment.len()));
+        }
+        let mut segments = BTreeMap::new();
+        for seg in state.segments {
+            if seg.id >= state.next_id || seg.first > seg.last {
+                return Err(format!("segment {} is malformed", seg.id));
+            }
+            if seg.extent.windows(2).any(|w| w[0] >= w[1]) || seg.extent.last().is_some_and(|&t| t as usize >= n) {
+                return Err(format!("segment {}: its extent is not ascending triangle ids below {n}", seg.id));
+            }
+            if segments.insert(seg.id, seg).is_some() {
+                return Err("a segment id appears twice".into());
+            }
+        }
+        if state.live.windows(2).any(|w| w[0] >= w[1])
+            || state.live.iter().any(|id| segments.get(id).is_none_or(|s| s.ended))
+        {
+            return Err("live segments must be ascending ids of open segments".into());
+        }
+        let mut prev_segment = Vec::with_capacity(n);
+        for &s in &state.prev_segment {
+            let id = if s == 0 { NONE } else { s - 1 };
+            if id != NONE && state.live.binary_search(&id).is_err() {
+                return Err(format!("a triangle belongs to segment {id}, which is not live"));
+            }
+            prev_segment.push(id);
+        }
+        let last = state.last_frame.unwrap_or(0);
+        for pk in &state.pending {
+            if pk.areas.len() != n || pk.frame > last || state.last_frame.is_none() {
+                return Err(format!("pending key frame {} does not fit the mesh or the stream", pk.frame));
+            }
+            if pk.born.iter().chain(&pk.active).any(|&id| id >= state.next_id) {
+                return Err(format!("pending key frame {} names an unknown segment", pk.frame));
+            }
+        }
+        if state.pending.windows(2).any(|w| w[0].frame >= w[1].frame) {
+            return Err("pending key frames must be in frame order".into());
+        }
+        self.prev_segment = prev_segment;
+        self.segments = segments;
+        self.live = state.live;
+        self.pending = state.pending.into_iter().collect();
+        self.next_id = state.next_id;
+        self.last_frame = state.last_frame;
+        self.counters = state.counters;
+        self.record_finished = state.record_finished;
+        self.finished = state.finished;
+        Ok(())
+    }
+}
+
 /// `into ∪= add`, both ascending without duplicates; `buf` is scratch.
 fn merge_sorted(into: &mut Vec<u32>, add: &[u32], buf: &mut Vec<u32>) {
     if add.is_empty() {

@@ -280,15 +280,21 @@ pub struct StrainFrame {
 }
 
 /// The strain stage: frames in, [`StrainFrame`]s out. Frames must already fit the topology.
-#[derive(Debug, Clone, Serialize, Deserialize)]
+///
+/// Its checkpointed state is the previous frame's positions (`V` points, far smaller than the kernel's
+/// per-triangle matrices); [`StrainStage::restore_previous`] rebuilds the kernel from them exactly.
+#[derive(Debug, Clone)]
 pub struct StrainStage {
     kernel: StrainKernel,
+    /// The previous frame's positions (empty before the first frame); reused, not reallocated.
+    previous: Vec<Vec3>,
+    has_previous: bool,
 }
 
 impl StrainStage {
     /// A stage for `topology`.
     pub fn new(topology: &Topology, settings: &StrainSettings) -> Self {
-        Self { kernel: StrainKernel::new(topology, settings) }
+        Self { kernel: StrainKernel::new(topology, settings), previous: Vec::new(), has_previous: false }
     }
 
     /// Computes the strain of `frame` against the previous one.
@@ -297,7 +303,27 @@ impl StrainStage {
         let mut strain = vec![0.0; n];
         let mut areas = vec![0.0; n];
         let counts = self.kernel.push(&frame.positions, &mut strain, &mut areas);
+        self.previous.clone_from(&frame.positions);
+        self.has_previous = true;
         StrainFrame { index: frame.index, time: frame.time, strain, areas, counts }
+    }
+
+    /// The previous frame's positions, if a frame was pushed (what a checkpoint stores).
+    pub fn previous(&self) -> Option<&[Vec3]> {
+        self.has_previous.then_some(self.previous.as_slice())
+    }
+
+    /// Restores the state [`StrainStage::previous`] gave into a fresh stage: the kernel takes `previous`
+    /// as its previous frame (its strain output is discarded), exactly as if that frame had been pushed.
+    /// `previous` must have been checked against the topology (vertex count, finite values).
+    pub fn restore_previous(&mut self, previous: Option<Vec<Vec3>>) {
+        if let Some(p) = previous {
+            let n = self.kernel.triangle_count();
+            let (mut strain, mut areas) = (vec![0.0; n], vec![0.0; n]);
+            self.kernel.push(&p, &mut strain, &mut areas);
+            self.previous = p;
+            self.has_previous = true;
+        }
     }
 }
 

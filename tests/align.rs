@@ -406,7 +406,7 @@ fn scoring_from_settings_follows_the_alignment_section() {
     let Scoring::Labels(a) = Scoring::from_settings(&centres, &settings).unwrap() else { panic!("labels expected") };
     assert_eq!((a.get(0, 0), a.get(0, 1), a.mean_distance()), (Some(2.5), Some(-2.5), Some(2.5)));
     assert!(close(a.gap(), 0.5, 1e-15));
-    settings.symbols = "embeddings".into();
+    settings.symbols = strainmatch::config::SymbolKind::Embeddings;
     let Scoring::Embeddings(e) = Scoring::from_settings(&centres, &settings).unwrap() else { panic!("embeddings") };
     assert_eq!((e.dim(), e.mean_distance()), (2, 2.5));
     let s = Scoring::Embeddings(e);

@@ -211,7 +211,7 @@ fn training_errors_are_typed() {
         Codebook::train(&bad, &ged, &cb),
         Err(CodebookError::SequenceLengths { graphs: 3, times: 2, .. })
     ));
-    let wrong = GedSettings { method: "magic".into(), ..GedSettings::default() };
+    let wrong = GedSettings { relabel_cost: -1.0, ..GedSettings::default() };
     assert!(matches!(Codebook::train(&sequences(1, 1, 3), &wrong, &cb), Err(CodebookError::Ged(_))));
     // One distinct graph: a single cluster.
     let g = graph(&[NodeKind::Rigid], &[]);

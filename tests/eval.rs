@@ -94,12 +94,12 @@ fn synthetic_classes_are_retrieved_and_the_report_is_consistent() {
 fn preset_paper_sets_the_paper_keys_and_explicit_keys_still_win() {
     let paper = Config::load(None, &["preset=paper".into()]).unwrap();
     let d = Config::default();
-    assert_eq!(paper.preset, "paper");
-    assert_eq!(paper.ged.normalize, "none");
-    assert_eq!(paper.ged.refine, "none");
-    assert_eq!(paper.alignment.symbols, "clusters");
-    assert_eq!(paper.alignment.normalize, "geometric");
-    assert_eq!(paper.codebook.mode, "library");
+    assert_eq!(paper.preset.to_string(), "paper");
+    assert_eq!(paper.ged.normalize.to_string(), "none");
+    assert_eq!(paper.ged.refine.to_string(), "none");
+    assert_eq!(paper.alignment.symbols.to_string(), "clusters");
+    assert_eq!(paper.alignment.normalize.to_string(), "geometric");
+    assert_eq!(paper.codebook.mode.to_string(), "library");
     assert_eq!(paper.labels.smoothing, 0);
     // DESIGN's documented defaults stay.
     assert_eq!(paper.labels.sigma, d.labels.sigma);
@@ -108,16 +108,16 @@ fn preset_paper_sets_the_paper_keys_and_explicit_keys_still_win() {
     // --set after (or before) the preset wins over it.
     for sets in [["preset=paper", "ged.normalize=size"], ["ged.normalize=size", "preset=paper"]] {
         let c = Config::load(None, &sets.map(String::from)).unwrap();
-        assert_eq!((c.preset.as_str(), c.ged.normalize.as_str()), ("paper", "size"));
+        assert_eq!((c.preset.name(), c.ged.normalize.name()), ("paper", "size"));
     }
     // A file's keys win over its own preset; --set preset wins over the file's preset.
     let file = "preset = \"paper\"\n[ged]\nrefine = \"swap\"\n";
     let c = Config::from_toml_str(file, "f.toml", &[]).unwrap();
-    assert_eq!((c.ged.refine.as_str(), c.ged.normalize.as_str()), ("swap", "none"));
+    assert_eq!((c.ged.refine.name(), c.ged.normalize.name()), ("swap", "none"));
     let c = Config::from_toml_str(file, "f.toml", &["preset=strainmatch".into()]).unwrap();
-    assert_eq!(c.preset, "strainmatch");
+    assert_eq!(c.preset.to_string(), "strainmatch");
     assert_eq!(c.ged.normalize, d.ged.normalize);
-    assert_eq!(c.ged.refine, "swap");
+    assert_eq!(c.ged.refine.to_string(), "swap");
     // The default preset is the built-in defaults.
     assert_eq!(Config::load(None, &["preset=strainmatch".into()]).unwrap(), d);
     let e = Config::load(None, &["preset=fast".into()]).unwrap_err();

@@ -168,7 +168,12 @@ fn exact_matches_networkx_matrices_and_satisfies_the_triangle_inequality() {
 }
 
 fn settings(method: &str, refine: &str, normalize: &str) -> GedSettings {
-    GedSettings { method: method.into(), refine: refine.into(), normalize: normalize.into(), ..GedSettings::default() }
+    GedSettings {
+        method: method.parse().unwrap(),
+        refine: refine.parse().unwrap(),
+        normalize: normalize.parse().unwrap(),
+        ..GedSettings::default()
+    }
 }
 
 #[test]
@@ -197,11 +202,10 @@ fn configured_distance_is_symmetric_normalised_and_zero_on_isomorphic_pairs() {
 
 #[test]
 fn unknown_settings_are_errors_naming_the_key() {
-    let e = Ged::new(&settings("fast", "none", "none")).unwrap_err();
-    assert_eq!(e, ged::GedError::UnknownMethod("fast".into()));
-    assert!(e.to_string().contains("ged.method"));
-    assert!(Ged::new(&settings("auto", "annealing", "none")).is_err());
-    assert!(Ged::new(&settings("auto", "none", "log")).is_err());
+    for (key, value) in [("ged.method", "fast"), ("ged.refine", "annealing"), ("ged.normalize", "log")] {
+        let e = strainmatch::config::Config::from_toml_str("", "t", &[format!("{key}={value}")]).unwrap_err();
+        assert!(e.to_string().contains(key) && e.to_string().contains(value), "{e}");
+    }
     let bad = GedSettings { relabel_cost: -1.0, ..GedSettings::default() };
     assert_eq!(Ged::new(&bad).unwrap_err(), ged::GedError::BadRelabelCost(-1.0));
 }

@@ -8,7 +8,7 @@ use strainmatch::events::{Event, KeyFrame};
 use strainmatch::graph::NodeKind;
 use strainmatch::labels::{Labeler, StrainSum, sigma_from_mean};
 use strainmatch::mesh::{Frame, Topology};
-use strainmatch::pipeline::{Input, Pipeline, run_direct, run_threaded};
+use strainmatch::pipeline::{Input, Pipeline, run_direct};
 use strainmatch::strain::StrainStage;
 use strainmatch::synth::{MotionKind, MotionParams, SynthSequence, generate};
 
@@ -270,7 +270,7 @@ fn threaded_runtime_equals_direct_driver() {
         let direct = run_direct(Pipeline::new(&topo, &config).unwrap(), inputs(&seq));
         for capacity in [1, 64] {
             let mut threaded = Vec::new();
-            run_threaded(Pipeline::new(&topo, &config).unwrap(), inputs(&seq), capacity, |e| {
+            Pipeline::new(&topo, &config).unwrap().run_threaded(inputs(&seq), capacity, |e| {
                 threaded.push(e);
                 Ok::<(), ()>(())
             })
@@ -284,7 +284,7 @@ fn threaded_runtime_equals_direct_driver() {
             c.input.on_error = on_error;
             let direct = run_direct(Pipeline::new(&ftopo, &c).unwrap(), faulty.clone());
             let mut threaded = Vec::new();
-            run_threaded(Pipeline::new(&ftopo, &c).unwrap(), faulty.clone(), 1, |e| {
+            Pipeline::new(&ftopo, &c).unwrap().run_threaded(faulty.clone(), 1, |e| {
                 threaded.push(e);
                 Ok::<(), ()>(())
             })
@@ -301,7 +301,7 @@ fn a_failing_sink_stops_the_threads() {
     let mut config = Config::default();
     config.events.frames = true;
     let mut seen = 0;
-    let r = run_threaded(Pipeline::new(&topo, &config).unwrap(), inputs(&seq), 1, |_| {
+    let r = Pipeline::new(&topo, &config).unwrap().run_threaded(inputs(&seq), 1, |_| {
         seen += 1;
         if seen == 5 { Err("sink closed") } else { Ok(()) }
     });
@@ -329,7 +329,7 @@ fn resampling_to_half_the_rate_halves_the_frames_in_both_drivers() {
         assert!((t - k as f64 / 15.0).abs() < 1e-12, "frame {k} at {t}");
     }
     let mut threaded = Vec::new();
-    run_threaded(Pipeline::new(&topo, &config).unwrap(), inputs(&seq), 2, |e| {
+    Pipeline::new(&topo, &config).unwrap().run_threaded(inputs(&seq), 2, |e| {
         threaded.push(e);
         Ok::<(), ()>(())
     })

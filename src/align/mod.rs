@@ -389,12 +389,11 @@ pub enum Scoring {
 impl Scoring {
     /// The scoring `[alignment]` asks for over a codebook's k-means `centres`: `symbols = "clusters"` gives
     /// [`Affinity::from_centres`] with gap `beta·D̄`, `"embeddings"` gives [`EmbeddingScoring::from_centres`].
-    /// (The settings are validated by `Config::validate`; an unknown `symbols` value falls back to clusters.)
     pub fn from_settings(
         centres: &[Vec<f64>],
         settings: &crate::config::AlignmentSettings,
     ) -> Result<Self, AlignError> {
-        if settings.symbols == "embeddings" {
+        if settings.symbols == crate::config::SymbolKind::Embeddings {
             Ok(Scoring::Embeddings(EmbeddingScoring::from_centres(centres, settings.beta)?))
         } else {
             Ok(Scoring::Labels(Affinity::from_centres(centres)?.with_beta(settings.beta)?))

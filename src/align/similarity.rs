@@ -43,6 +43,15 @@ impl std::str::FromStr for Normalisation {
     }
 }
 
+impl std::fmt::Display for Normalisation {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Normalisation::Geometric => "geometric",
+            Normalisation::Shorter => "shorter",
+        })
+    }
+}
+
 impl Normalisation {
     /// ρ from the pair score and the two self-scores with the sequences' lengths; 0 when a needed
     /// self-score is `<= 0`.

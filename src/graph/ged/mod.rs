@@ -78,18 +78,10 @@ pub enum Normalize {
     Size,
 }
 
-/// A `[ged]` setting that names no known option.
+/// A `[ged]` setting that cannot be used (the names of methods, refinements and normalisations are typed in
+/// [`crate::config`], so only numbers can be wrong here).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum GedError {
-    /// `ged.method` is not one of the known methods.
-    #[error("ged.method = {0:?}: expected \"exact\", \"bipartite\" or \"auto\"")]
-    UnknownMethod(String),
-    /// `ged.refine` is not one of the known refinements.
-    #[error("ged.refine = {0:?}: expected \"none\", \"ipfp\" or \"swap\"")]
-    UnknownRefine(String),
-    /// `ged.normalize` is not one of the known normalisations.
-    #[error("ged.normalize = {0:?}: expected \"none\" or \"size\"")]
-    UnknownNormalize(String),
     /// `ged.relabel_cost` is negative or not finite.
     #[error("ged.relabel_cost = {0}: expected a finite number >= 0")]
     BadRelabelCost(f64),
@@ -250,22 +242,20 @@ pub struct Ged {
 impl Ged {
     /// Reads `[ged]`; an unknown option or a bad cost is an error naming the key.
     pub fn new(settings: &GedSettings) -> Result<Self, GedError> {
-        let method = match settings.method.as_str() {
-            "exact" => GedMethod::Exact,
-            "bipartite" => GedMethod::Bipartite,
-            "auto" => GedMethod::Auto { exact_max_nodes: settings.exact_max_nodes },
-            other => return Err(GedError::UnknownMethod(other.into())),
+        use crate::config::{GedMethodSetting, GedNormalize, GedRefine};
+        let method = match settings.method {
+            GedMethodSetting::Exact => GedMethod::Exact,
+            GedMethodSetting::Bipartite => GedMethod::Bipartite,
+            GedMethodSetting::Auto => GedMethod::Auto { exact_max_nodes: settings.exact_max_nodes },
         };
-        let refine = match settings.refine.as_str() {
-            "none" => Refine::None,
-            "ipfp" => Refine::Ipfp,
-            "swap" => Refine::Swap,
-            other => return Err(GedError::UnknownRefine(other.into())),
+        let refine = match settings.refine {
+            GedRefine::None => Refine::None,
+            GedRefine::Ipfp => Refine::Ipfp,
+            GedRefine::Swap => Refine::Swap,
         };
-        let normalize = match settings.normalize.as_str() {
-            "none" => Normalize::None,
-            "size" => Normalize::Size,
-            other => return Err(GedError::UnknownNormalize(other.into())),
+        let normalize = match settings.normalize {
+            GedNormalize::None => Normalize::None,
+            GedNormalize::Size => Normalize::Size,
         };
         if !(settings.relabel_cost.is_finite() && settings.relabel_cost >= 0.0) {
             return Err(GedError::BadRelabelCost(settings.relabel_cost));
