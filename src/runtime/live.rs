@@ -202,6 +202,8 @@ pub fn run<'a>(
             let topology = Topology::from_shared(first.positions.len(), faces)
                 .map_err(|source| LiveError::Topology { origin: first.origin.clone(), source })?;
             let chain = stream.chain(&topology)?;
+            // A fresh stream starts a new log (a run killed before its first checkpoint left one behind).
+            sink.resume(crate::checkpoint::LogPosition::default())?;
             let identity = StreamIdentity::new(stream.name.clone(), &topology);
             early.push(Input::Frame(first));
             (chain, topology, identity, 0, early)
