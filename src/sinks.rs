@@ -249,6 +249,7 @@ impl<'a> Checkpointing<'a> {
 
     fn save(&mut self, consumed: u64, resume_after: Option<u64>, finished: bool, stages: Vec<crate::pipeline::StageState>) -> Result<(), SinkError> {
         let Some(store) = self.store.as_deref_mut() else { return Ok(()) };
+        let started = std::time::Instant::now();
         self.sink.flush()?;
         let cp = Checkpoint {
             binding: self.binding.clone(),
@@ -262,6 +263,11 @@ impl<'a> Checkpointing<'a> {
         };
         store.save(&cp)?;
         self.saved += 1;
+        tracing::debug!(
+            seconds = started.elapsed().as_secs_f64(),
+            stage_bytes = cp.stages.iter().map(|s| s.bytes.len()).sum::<usize>(),
+            "checkpoint saved"
+        );
         Ok(())
     }
 
