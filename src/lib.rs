@@ -4,7 +4,11 @@
 //! Segmentation* (3DOR 2014) as a streaming processor. The modules follow the data flow:
 //! frames ([`mesh`], [`io`], [`sources`]) → strain ([`strain`]) → labels ([`labels`]) → spatio-temporal
 //! segments and key-frame graphs ([`segment`], [`graph`]) → codebook labels ([`codebook`]) → alignment and
-//! live matching ([`align`]) → the runtime ([`pipeline`]) → events ([`events`]). See `ARCHITECTURE.md`.
+//! live matching ([`align`]) → the stage chain ([`pipeline`]) → the runtime ([`runtime`]) → sinks ([`sinks`]) and
+//! checkpoints ([`checkpoint`]) → events ([`events`]). See `ARCHITECTURE.md`.
+//!
+//! To replay a recording in a test and assert on what it matches, start with [`Session`] (its module
+//! shows a whole test); to run a live stream with checkpoints, [`runtime::live`].
 #![deny(missing_docs)]
 
 pub mod align;
@@ -26,7 +30,15 @@ pub mod render;
 pub mod rng;
 pub mod runtime;
 pub mod segment;
+pub mod session;
 pub mod sinks;
 pub mod sources;
 pub mod strain;
 pub mod synth;
+
+pub use checkpoint::{Checkpoint, CheckpointError, FileStore, MemoryStore};
+pub use config::{Config, ConfigError};
+pub use events::{Event, KeyFrame, MatchEntry};
+pub use runtime::live::{LiveError, Stream};
+pub use session::{Library, Session, SessionError};
+pub use sinks::{JsonLines, MemorySink, Sink};

@@ -22,7 +22,7 @@ use std::path::Path;
 
 use crate::math::Vec3;
 
-pub use obj::{parse_obj, write_obj};
+pub use obj::{parse_obj, write_obj, write_obj_frames};
 pub use ply::{PlyFormat, parse_ply, write_ply};
 
 /// The geometry one mesh file carries: vertex positions and triangles (polygons are fan-triangulated).

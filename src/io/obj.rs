@@ -154,6 +154,17 @@ pub fn write_obj(w: &mut impl Write, positions: &[Vec3], faces: &[[u32; 3]]) -> 
     w.flush()
 }
 
+/// Writes frames as `DIR/0000.obj`, `DIR/0001.obj`, ... (creating `DIR`): a recording `replay`, `segment`
+/// and `watch` read.
+pub fn write_obj_frames(dir: &std::path::Path, faces: &[[u32; 3]], frames: &[Vec<Vec3>]) -> std::io::Result<()> {
+    std::fs::create_dir_all(dir)?;
+    for (i, positions) in frames.iter().enumerate() {
+        let mut f = std::fs::File::create(dir.join(format!("{i:04}.obj")))?;
+        write_obj(&mut f, positions, faces)?;
+    }
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
