@@ -1,43 +1,37 @@
-//! Live matching in a few lines: build a library from synthetic reference motions, then stream a live
-//! motion through the threaded pipeline and print the best reference after each key frame.
+//! Live matching in a few lines, through the library's facade: write reference recordings and a live take
+//! (synthesised here; yours come from your capture), build a [`Library`], replay the take as `strainmatch
+//! replay` would, and print the best reference after each key frame.
 //!
 //! `cargo run --release --example live_match`
 
-use std::sync::Arc;
-
-use strainmatch::batch::{Keep, build_codebook, segment_frames};
-use strainmatch::config::Config;
-use strainmatch::events::Event;
-use strainmatch::mesh::Topology;
-use strainmatch::pipeline::{Input, Pipeline, PostStage, inputs_from_positions};
 use strainmatch::synth::{MotionKind, MotionParams, Shape, generate};
+use strainmatch::{Config, Library, Session};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let config = Config::from_toml_str("", "example", &["matching.window=6".into()])?;
     let params = MotionParams { shape: Some(Shape::Cylinder), ..Default::default() };
+    let dir = std::env::temp_dir().join(format!("strainmatch-live-match-{}", std::process::id()));
 
-    // References: one recording per motion, segmented in batch.
+    // References: one recording per motion.
     let mut references = Vec::new();
     for kind in [MotionKind::BendMiddle, MotionKind::BendBoth, MotionKind::Twist] {
         let seq = generate(kind, &params);
-        references.push(segment_frames(kind.name(), &seq.faces, &seq.frames, &config, Keep::default())?);
+        let path = dir.join(kind.name());
+        strainmatch::io::write_obj_frames(&path, &seq.faces, &seq.frames)?;
+        references.push(path);
     }
-    let codebook = Arc::new(build_codebook(&references, &config, None)?);
+    let library = Library::build(&references, &config)?;
 
-    // A live stream of another variant of one motion (slower, noisy).
-    let live = generate(MotionKind::BendBoth, &MotionParams { frames: 55, noise: 0.0002, ..params });
-    let topology = Topology::new(live.frames[0].len(), live.faces.clone())?;
-    let mut pipeline = Pipeline::new(&topology, &config)?;
-    pipeline.set_post(PostStage::with_codebook(codebook, &config)?);
-    let inputs: Vec<Input> = inputs_from_positions("live", &live.frames, config.input.fps).collect();
-    pipeline.run_threaded(inputs, 8, |event| {
-        if let Event::Match { frame, best, .. } = &event
-            && let Some(top) = best.first()
-        {
+    // A live take of another variant of one motion (slower, noisy).
+    let take = generate(MotionKind::BendBoth, &MotionParams { frames: 55, noise: 0.0002, ..params });
+    let recording = dir.join("take");
+    strainmatch::io::write_obj_frames(&recording, &take.faces, &take.frames)?;
+    let session = Session::replay_with(&recording, &config, &library)?;
+    for (frame, best) in session.matches() {
+        if let Some(top) = best.first() {
             println!("frame {frame:>3}: {} (ρ = {:.2})", top.reference, top.rho);
         }
-        Ok::<(), ()>(())
-    })
-    .expect("the sink never fails");
+    }
+    std::fs::remove_dir_all(&dir)?;
     Ok(())
 }

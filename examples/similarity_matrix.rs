@@ -5,7 +5,7 @@
 //! motions (two variants each of two motions).
 
 use strainmatch::batch::{Keep, SequenceRun, segment_frames, segment_sequence, similarity};
-use strainmatch::config::Config;
+use strainmatch::Config;
 use strainmatch::synth::{MotionKind, MotionParams, Shape, generate};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {

@@ -2,14 +2,14 @@
 //! peak memory, so that "memory flat in the length of a stream" is measured rather than claimed.
 //!
 //! - `cargo run --release --example soak -- 1000` and `-- 100000`: frames generated on the fly (no disk),
-//!   through `run_threaded`; prints frames, key frames, seconds and peak resident memory (VmHWM).
+//!   through `Pipeline::run_threaded`; prints frames, key frames, seconds and peak resident memory (VmHWM).
 //! - `cargo run --release --example soak -- --pc2 target/soak.pc2 100000`: writes the same stream as a PC2
 //!   point cache (and `target/soak.obj` for its faces), streaming, for `strainmatch replay target/soak.pc2`.
 
 use std::io::Write;
 
-use strainmatch::config::Config;
-use strainmatch::events::Event;
+use strainmatch::Config;
+use strainmatch::Event;
 use strainmatch::io::pc2::Pc2Header;
 use strainmatch::mesh::{Frame, Topology};
 use strainmatch::pipeline::{Input, Pipeline};

@@ -680,15 +680,30 @@ impl Config {
                 Err(e) => problems.push(e.to_string()),
             }
         }
-        if !problems.is_empty() {
-            return Err(ConfigError::Invalid(problems));
-        }
         let config = match toml::Value::Table(table.clone()).try_into::<Config>() {
-            Ok(c) => c,
+            Ok(c) if problems.is_empty() => c,
+            Ok(c) => {
+                if let Err(ConfigError::Invalid(more)) = c.validate() {
+                    problems.extend(more);
+                }
+                return Err(ConfigError::Invalid(problems));
+            }
             Err(whole) => {
-                let mut problems = key_problems(&table, &set_keys, origin);
-                if problems.is_empty() {
+                let (found, bad) = key_problems(&table, &set_keys, origin);
+                let none_found = found.is_empty();
+                problems.extend(found);
+                if none_found {
                     problems.push(format!("{origin}: {}", whole.to_string().trim()));
+                }
+                // The keys that do parse are still checked, so that one run reports every problem.
+                let mut rest = table;
+                for key in &bad {
+                    remove_key(&mut rest, key);
+                }
+                if let Ok(c) = toml::Value::Table(rest).try_into::<Config>()
+                    && let Err(ConfigError::Invalid(more)) = c.validate()
+                {
+                    problems.extend(more);
                 }
                 return Err(ConfigError::Invalid(problems));
             }
@@ -782,10 +797,10 @@ fn apply_override(table: &mut toml::Table, o: &str) -> Result<String, ConfigErro
 
 /// Every key of `table` whose value does not fit, each tried alone over the built-in defaults, in the user's
 /// words: where it came from, the key, the value, and what is allowed.
-fn key_problems(table: &toml::Table, set_keys: &[String], origin: &str) -> Vec<String> {
+fn key_problems(table: &toml::Table, set_keys: &[String], origin: &str) -> (Vec<String>, Vec<String>) {
     let mut leaves = Vec::new();
     collect_leaves(table, "", &mut leaves);
-    let mut problems = Vec::new();
+    let (mut problems, mut bad) = (Vec::new(), Vec::new());
     for (key, value) in leaves {
         let mut alone = toml::Table::new();
         let mut cur = &mut alone;
@@ -800,11 +815,26 @@ fn key_problems(table: &toml::Table, set_keys: &[String], origin: &str) -> Vec<S
         if let Err(e) = toml::Value::Table(alone).try_into::<Config>() {
             let from = if set_keys.contains(&key) { "--set".to_string() } else { origin.to_string() };
             let reason = e.to_string();
-            let reason = reason.trim().lines().last().unwrap_or("").trim().to_string();
+            // toml says `unknown variant ..., expected ...` then `in `key``: the key is already named.
+            let reason = reason.trim().lines().next().unwrap_or("").trim().to_string();
             problems.push(format!("{from}: {key} = {value}: {reason}"));
+            bad.push(key);
         }
     }
-    problems
+    (problems, bad)
+}
+
+fn remove_key(table: &mut toml::Table, key: &str) {
+    match key.split_once('.') {
+        None => {
+            table.remove(key);
+        }
+        Some((head, rest)) => {
+            if let Some(toml::Value::Table(t)) = table.get_mut(head) {
+                remove_key(t, rest);
+            }
+        }
+    }
 }
 
 fn collect_leaves(table: &toml::Table, prefix: &str, out: &mut Vec<(String, toml::Value)>) {
@@ -838,7 +868,55 @@ mod tests {
         assert!(e.to_string().contains("sigmaa"), "{e}");
         let e = Config::from_toml_str("", "t", &["nope.x=1".into()]).unwrap_err();
         assert!(e.to_string().contains("nope"), "{e}");
-        assert!(matches!(Config::from_toml_str("", "t", &["x".into()]), Err(ConfigError::BadOverride(_))));
+        let e = Config::from_toml_str("", "t", &["x".into(), "y=1".into()]).unwrap_err();
+        assert!(matches!(&e, ConfigError::Invalid(v) if v.len() == 2 && v[0].contains("expected key=value")), "{e}");
+    }
+
+    #[test]
+    fn every_invalid_set_is_reported_at_once_in_user_words() {
+        let sets: Vec<String> = [
+            "segments.max_lag=-3",
+            "ged.method=fast",
+            "alignment.symbols=words",
+            "labels.tau=2",
+            "codebook.k=0",
+            "segments.nope=1",
+            "preset=strainmatch",
+        ]
+        .map(String::from)
+        .into();
+        let e = Config::from_toml_str("", "t", &sets).unwrap_err();
+        let ConfigError::Invalid(problems) = &e else { panic!("{e}") };
+        assert_eq!(problems.len(), 6, "{problems:#?}");
+        let text = e.to_string();
+        for needle in [
+            "segments.max_lag = -3",
+            "a number of frames (0 or more) or \"unlimited\"",
+            "ged.method = \"fast\"",
+            "exact",
+            "alignment.symbols = \"words\"",
+            "embeddings",
+            "labels.tau must be in (0, 1)",
+            "codebook.k must be >= 1",
+            "segments.nope",
+            "--set",
+        ] {
+            assert!(text.contains(needle), "missing {needle:?} in:\n{text}");
+        }
+        // A file's bad values are reported with the file's name.
+        let e = Config::from_toml_str("[ged]\nrefine = \"anneal\"\n", "my.toml", &["ged.method=fast".into()]).unwrap_err();
+        let text = e.to_string();
+        assert!(text.contains("my.toml: ged.refine") && text.contains("--set: ged.method"), "{text}");
+    }
+
+    #[test]
+    fn the_printed_configuration_reads_back_the_same() {
+        let c = Config::from_toml_str("", "t", &["preset=paper".into(), "segments.max_lag=unlimited".into(), "labels.sigma=window=8".into()]).unwrap();
+        let text = c.to_toml();
+        assert!(text.contains("preset = \"paper\"") && text.contains("max_lag = \"unlimited\""), "{text}");
+        assert_eq!(Config::from_toml_str(&text, "printed", &[]).unwrap(), c);
+        assert_eq!(c.stream_digest(), Config::from_toml_str(&text, "printed", &[]).unwrap().stream_digest());
+        assert_ne!(c.stream_digest(), Config::default().stream_digest());
     }
 
     #[test]

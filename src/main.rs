@@ -503,14 +503,7 @@ fn write_coloured_plys(seq: &Path, dir: &Path, config: &Config, run: &strainmatc
 
 /// Writes frames as `DIR/0000.obj`, `DIR/0001.obj`, ...
 fn write_obj_frames(dir: &Path, faces: &[[u32; 3]], frames: &[Vec<strainmatch::math::Vec3>]) -> Result<()> {
-    fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    for (i, pos) in frames.iter().enumerate() {
-        let path = dir.join(format!("{i:04}.obj"));
-        let mut w = BufWriter::new(fs::File::create(&path).with_context(|| format!("creating {}", path.display()))?);
-        strainmatch::io::write_obj(&mut w, pos, faces)?;
-        w.flush()?;
-    }
-    Ok(())
+    strainmatch::io::write_obj_frames(dir, faces, frames).with_context(|| format!("writing frames to {}", dir.display()))
 }
 
 /// Shows, on the terminal, which reference matches now and when that changes.

@@ -3,7 +3,6 @@
 //! log as an uninterrupted run — every event once, in order, with continuous sequence numbers.
 
 use std::fs;
-use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -14,14 +13,9 @@ use strainmatch::synth::{MotionKind, MotionParams, generate};
 const BIN: &str = env!("CARGO_BIN_EXE_strainmatch");
 
 fn write_frames(dir: &Path, frames: usize, around: usize) {
-    fs::create_dir_all(dir).unwrap();
     let params = MotionParams { frames, speed: 3.0, around, rings: 2 * around + 1, ..Default::default() };
     let seq = generate(MotionKind::BendTwo, &params);
-    for (i, p) in seq.frames.iter().enumerate() {
-        let mut w = std::io::BufWriter::new(fs::File::create(dir.join(format!("{i:04}.obj"))).unwrap());
-        strainmatch::io::write_obj(&mut w, p, &seq.faces).unwrap();
-        w.flush().unwrap();
-    }
+    strainmatch::io::write_obj_frames(dir, &seq.faces, &seq.frames).unwrap();
 }
 
 fn spawn(args: &[&str]) -> Child {
@@ -190,4 +184,49 @@ fn watch_and_replay_of_the_same_directory_give_the_same_events() {
     let (r, wl) = (log(&replayed), log(&watched));
     assert!(r.len() > n, "the replay emitted {} events", r.len());
     assert_eq!(wl, r, "watch and replay differ");
+}
+
+#[test]
+fn a_state_from_another_recording_or_configuration_is_refused_until_restart() {
+    let d = dirs();
+    let (a, b) = (d.root.join("a"), d.root.join("b"));
+    write_frames(&a, 12, 8);
+    write_frames(&b, 12, 10);
+    let state = d.root.join("state.bin");
+    let events = d.root.join("events.jsonl");
+    let run = |seq: &Path, extra: &[&str]| {
+        let mut args = vec!["replay", seq.to_str().unwrap(), "--state", state.to_str().unwrap()];
+        args.extend(["--events", events.to_str().unwrap()]);
+        args.extend(extra);
+        Command::new(BIN).args(&args).output().unwrap()
+    };
+    assert!(run(&a, &[]).status.success());
+    let before = fs::read_to_string(&events).unwrap();
+    let other = run(&b, &[]);
+    let stderr = String::from_utf8_lossy(&other.stderr);
+    assert!(!other.status.success(), "another recording must be refused");
+    assert!(stderr.contains("another recording") && stderr.contains("--restart"), "{stderr}");
+    assert_eq!(fs::read_to_string(&events).unwrap(), before, "a refused run writes nothing");
+    let changed = run(&a, &["--set", "labels.tau=0.4"]);
+    let stderr = String::from_utf8_lossy(&changed.stderr);
+    assert!(!changed.status.success() && stderr.contains("another configuration"), "{stderr}");
+    assert!(run(&b, &["--restart"]).status.success());
+    assert_ne!(fs::read_to_string(&events).unwrap(), before);
+}
+
+#[test]
+fn every_invalid_set_on_one_command_line_is_reported() {
+    let out = Command::new(BIN)
+        .args(["config", "--set", "segments.max_lag=-3", "--set", "ged.method=fast", "--set", "labels.tau=2"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    for key in ["segments.max_lag = -3", "ged.method = \"fast\"", "labels.tau"] {
+        assert!(stderr.contains(key), "{key} missing from:\n{stderr}");
+    }
+    let ok = Command::new(BIN).args(["config", "--set", "preset=paper"]).output().unwrap();
+    assert!(ok.status.success());
+    let text = String::from_utf8_lossy(&ok.stdout);
+    assert!(text.contains("preset = \"paper\"") && text.contains("[segments]"), "{text}");
 }

@@ -222,13 +222,8 @@ fn killed_at_random_points_again_and_again_resumes_to_the_uninterrupted_log() {
 fn a_paced_replay_paused_by_shutdown_resumes_to_the_same_log() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("seq");
-    std::fs::create_dir_all(&dir).unwrap();
     let seq = generate(MotionKind::BendTwo, &MotionParams { frames: 30, speed: 3.0, around: 10, rings: 21, ..Default::default() });
-    for (i, p) in seq.frames.iter().enumerate() {
-        let mut w = std::io::BufWriter::new(std::fs::File::create(dir.join(format!("{i:04}.obj"))).unwrap());
-        strainmatch::io::write_obj(&mut w, p, &seq.faces).unwrap();
-        std::io::Write::flush(&mut w).unwrap();
-    }
+    strainmatch::io::write_obj_frames(&dir, &seq.faces, &seq.frames).unwrap();
     let config = config();
     let stream = Stream::new(dir.display().to_string(), &config);
     let open = |resume_after: Option<u64>, clock: &FakeClock| {
