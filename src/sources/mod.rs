@@ -7,6 +7,7 @@
 //! not check frames against the topology, resample or decide whether an error stops the stream (the
 //! pipeline does that, via `input.on_error`).
 
+pub mod read_ahead;
 pub mod replay;
 pub mod watch;
 

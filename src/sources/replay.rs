@@ -10,6 +10,7 @@
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
+use super::read_ahead::{self, ReadAhead};
 use super::{Clock, FrameSource, MAX_GAP_LIST, SourceError, SourceItem};
 use crate::config::InputSettings;
 use crate::io::pc2::Pc2File;
@@ -18,7 +19,7 @@ use crate::io::{MeshFormat, ReadError, read_mesh_file};
 use crate::mesh::Frame;
 
 enum Recording {
-    Directory { files: Vec<(u64, PathBuf)>, fps: f64 },
+    Directory { files: Arc<Vec<(u64, PathBuf)>>, fps: f64, ahead: Option<ReadAhead<Result<Frame, ReadError>>> },
     Pc2 { file: Pc2File, faces: Arc<Vec<[u32; 3]>>, fps: f64, truncation_reported: bool },
 }
 
@@ -68,7 +69,8 @@ impl ReplaySource {
                     reason: "no frame files: expected .obj or .ply files with a frame number in the name".into(),
                 });
             }
-            return Ok(Self::new(Recording::Directory { files, fps: input.fps }, resume_after));
+            let directory = Recording::Directory { files: Arc::new(files), fps: input.fps, ahead: None };
+            return Ok(Self::new(directory, resume_after));
         }
         let is_pc2 = path.extension().and_then(|e| e.to_str()).is_some_and(|e| e.eq_ignore_ascii_case("pc2"));
         if !is_pc2 {
@@ -153,15 +155,28 @@ impl ReplaySource {
     fn read_next(&mut self) -> Option<SourceItem> {
         let index = self.position;
         match &mut self.recording {
-            Recording::Directory { files, fps } => {
+            Recording::Directory { files, fps, ahead } => {
                 let i = usize::try_from(index).ok().filter(|&i| i < files.len())?;
+                // Files are parsed ahead on a few threads (bounded, handed out in order).
+                let threads = read_ahead::default_threads();
+                if ahead.is_none() && threads > 1 {
+                    let (list, fps) = (files.clone(), *fps);
+                    *ahead = Some(ReadAhead::new(i, files.len(), threads, 2 * threads, move |k| {
+                        let (number, path) = &list[k];
+                        read_frame_file(path, k as u64, frame_time(*number, list[0].0, fps))
+                    }));
+                }
                 let (number, path) = &files[i];
                 // Holes are reported before the frame after them, unless resuming skipped past them.
                 let gap = (i > 0 && files[i - 1].0 + 1 < *number).then(|| {
                     let after = files[i - 1].0;
                     SourceItem::Gap { after_number: after, missing: (after + 1..*number).take(MAX_GAP_LIST).collect() }
                 });
-                let item = match read_frame_file(path, index, frame_time(*number, files[0].0, *fps)) {
+                let read = match ahead {
+                    Some(a) => a.take(i).expect("a job per file"),
+                    None => read_frame_file(path, index, frame_time(*number, files[0].0, *fps)),
+                };
+                let item = match read {
                     Ok(frame) => SourceItem::Frame(frame),
                     Err(error) => SourceItem::Error(SourceError::Read { index, error }),
                 };
