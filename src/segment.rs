@@ -17,7 +17,7 @@
 //! This module owns segment bookkeeping and key-frame decisions; it builds graphs with
 //! [`KeyFrameGraph::from_mask`] and knows nothing of strain or codebooks.
 
-use std::collections::{BTreeMap, HashMap};
+use std::collections::{BTreeMap, VecDeque};
 
 use serde::{Deserialize, Serialize};
 
@@ -89,7 +89,7 @@ pub struct Segment {
 }
 
 /// A frame that may be a key frame, waiting for the segments active at it to end.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 struct PendingKeyFrame {
     frame: u64,
     time: f64,
@@ -130,7 +130,7 @@ pub struct Segmenter {
     segments: BTreeMap<SegmentId, Segment>,
     /// Segments with deformed triangles at the previous frame.
     live: Vec<SegmentId>,
-    pending: Vec<PendingKeyFrame>,
+    pending: VecDeque<PendingKeyFrame>,
     next_id: SegmentId,
     last_frame: Option<u64>,
     counters: SegmentCounters,
@@ -151,7 +151,20 @@ struct Scratch {
     region: Vec<u32>,
     st: Vec<bool>,
     uf: UnionFind,
+    /// Per live index: linked by a group this frame.
+    linked: Vec<bool>,
+    /// Per live index: the survivor it was merged into, or `NONE`.
+    rename: Vec<SegmentId>,
+    /// (union-find root, live index) of the linked live segments.
+    classes: Vec<(u32, u32)>,
+    /// Segments with deformed triangles at this frame, ascending.
+    now_live: Vec<SegmentId>,
+    /// Resolved candidates whose buffers are reused.
+    spare: Vec<PendingKeyFrame>,
 }
+
+/// Resolved candidates kept for their buffers.
+const SPARE_CANDIDATES: usize = 4;
 
 /// One frame's groups of edge-adjacent deformed triangles, flattened (no allocation per group): group `g`
 /// has triangles `triangles[ends[g-1].0..ends[g].0]` (ascending) and links (the segments its triangles
@@ -199,7 +212,7 @@ impl Segmenter {
             prev_segment: vec![NONE; n],
             segments: BTreeMap::new(),
             live: Vec::new(),
-            pending: Vec::new(),
+            pending: VecDeque::new(),
             next_id: 0,
             last_frame: None,
             counters: SegmentCounters::default(),
@@ -245,8 +258,25 @@ impl Segmenter {
         self.last_frame = Some(p);
         self.counters.frames += 1;
         let mut events = Vec::new();
+        let mut groups = std::mem::take(&mut self.scratch.groups);
+        self.group(frame, &mut groups);
+        self.merge(&groups, p, &mut events);
+        let born = self.assign(&groups, p);
+        self.scratch.groups = groups;
+        let segment_end = self.end_continued(&mut events);
+        self.promote(p, &mut events);
+        if is_first || !born.is_empty() || segment_end {
+            self.queue(frame, is_first, segment_end, born);
+        }
+        self.emit_ready(p, false, &mut events);
+        self.collect_garbage();
+        events
+    }
 
-        // 1. Group this frame's deformed triangles by edge adjacency and collect each group's links.
+    /// Step 1, group: this frame's deformed triangles by edge adjacency, with each group's links (the
+    /// segments its triangles belonged to at the previous frame).
+    fn group(&mut self, frame: &LabelFrame, groups: &mut Groups) {
+        let n = frame.deformed.len();
         let scratch = &mut self.scratch;
         if scratch.visited.len() != n {
             scratch.visited = vec![0; n];
@@ -254,7 +284,6 @@ impl Segmenter {
         }
         scratch.stamp += 1;
         let stamp = scratch.stamp;
-        let mut groups = std::mem::take(&mut scratch.groups);
         groups.clear();
         for seed in 0..n {
             if !frame.deformed[seed] || scratch.visited[seed] == stamp {
@@ -267,7 +296,8 @@ impl Segmenter {
             while let Some(t) = scratch.stack.pop() {
                 groups.triangles.push(t);
                 let prev = self.prev_segment[t as usize];
-                // Neighbouring triangles mostly share their previous segment: skip the scan then.
+                // Neighbouring triangles mostly share their previous segment: skip the scan then. A group
+                // links few segments, so the scan is short.
                 if prev != NONE && prev != last_link {
                     last_link = prev;
                     if !groups.links[link_start..].contains(&prev) {
@@ -284,92 +314,123 @@ impl Segmenter {
             groups.triangles[tri_start..].sort_unstable();
             groups.ends.push((groups.triangles.len(), groups.links.len()));
         }
+    }
 
-        // 2. Union the previous segments that share a group (union-find over the live segments).
-        // `live` is ascending, so a segment's index is found by binary search.
+    /// Step 2, merge: previous segments that share a group become one (union-find over the live segments;
+    /// the survivor of a class is the member with the earliest start, then the smallest id). Fills
+    /// `scratch.rename` (by live index: the survivor, or `NONE`) and renames the pending key frames' ids.
+    fn merge(&mut self, groups: &Groups, p: u64, events: &mut Vec<Event>) {
         let live = &self.live;
+        let scratch = &mut self.scratch;
+        // `live` is ascending, so a segment's index is found by binary search.
         let index_of = |s: &SegmentId| live.binary_search(s).expect("links point at live segments") as u32;
-        scratch.uf.reset(self.live.len());
+        let m = live.len();
+        scratch.uf.reset(m);
         for g in 0..groups.len() {
             for w in groups.links(g).windows(2) {
                 scratch.uf.union(index_of(&w[0]), index_of(&w[1]));
             }
         }
-        // For each class, the survivor is the member with the earliest start (then the smallest id).
-        let mut class_members: BTreeMap<u32, Vec<SegmentId>> = BTreeMap::new();
-        let mut linked = vec![false; self.live.len()];
+        scratch.rename.clear();
+        scratch.rename.resize(m, NONE);
+        scratch.linked.clear();
+        scratch.linked.resize(m, false);
         for l in &groups.links {
-            linked[index_of(l) as usize] = true;
+            scratch.linked[index_of(l) as usize] = true;
         }
-        for (i, &s) in self.live.iter().enumerate() {
-            if linked[i] {
+        // Classes in ascending root order, members ascending: (root, live index) pairs, sorted.
+        scratch.classes.clear();
+        for i in 0..m {
+            if scratch.linked[i] {
                 let root = scratch.uf.find(i as u32);
-                class_members.entry(root).or_default().push(s);
+                scratch.classes.push((root, i as u32));
             }
         }
-        let mut rename: HashMap<SegmentId, SegmentId> = HashMap::new();
-        let mut merges: Vec<(SegmentId, Vec<SegmentId>)> = Vec::new();
-        for members in class_members.values() {
-            let survivor = *members
+        scratch.classes.sort_unstable();
+        let mut any_rename = false;
+        let mut start = 0;
+        while start < scratch.classes.len() {
+            let root = scratch.classes[start].0;
+            let end = start + scratch.classes[start..].partition_point(|&(r, _)| r == root);
+            let members = &scratch.classes[start..end];
+            start = end;
+            if members.len() == 1 {
+                continue;
+            }
+            let survivor = members
                 .iter()
-                .min_by_key(|&&s| (self.segments[&s].first, s))
+                .map(|&(_, i)| live[i as usize])
+                .min_by_key(|s| (self.segments[s].first, *s))
                 .expect("a union-find class has a member");
-            let losers: Vec<SegmentId> = members.iter().copied().filter(|&s| s != survivor).collect();
-            for &l in &losers {
-                rename.insert(l, survivor);
-            }
-            if !losers.is_empty() {
-                merges.push((survivor, losers));
-            }
-        }
-        for (survivor, losers) in &merges {
-            let mut announced = self.segments[survivor].significant;
+            let mut announced = self.segments[&survivor].significant;
             let mut from = Vec::new();
-            for l in losers {
-                let lost = self.segments.remove(l).expect("live segment exists");
+            for &(_, i) in members {
+                let loser = live[i as usize];
+                if loser == survivor {
+                    continue;
+                }
+                scratch.rename[i as usize] = survivor;
+                any_rename = true;
+                let lost = self.segments.remove(&loser).expect("live segment exists");
                 if lost.significant {
                     announced = true;
-                    from.push(*l);
+                    from.push(loser);
                     // The absorbed segment was counted when it started; the survivor carries on as one.
                     self.counters.significant -= 1;
                 }
-                let s = self.segments.get_mut(survivor).expect("survivor exists");
+                let s = self.segments.get_mut(&survivor).expect("survivor exists");
                 s.first = s.first.min(lost.first);
                 merge_sorted(&mut s.extent, &lost.extent, &mut scratch.merged);
             }
-            let s = self.segments.get_mut(survivor).expect("survivor exists");
+            let s = self.segments.get_mut(&survivor).expect("survivor exists");
             if announced && !s.significant {
                 // A significant part makes the whole significant: it is at least as large and as long.
                 s.significant = true;
                 self.counters.significant += 1;
             }
             if !from.is_empty() {
-                events.push(Event::SegmentMerged { into: *survivor, from, frame: p });
+                events.push(Event::SegmentMerged { into: survivor, from, frame: p });
             }
         }
-        if !rename.is_empty() {
-            for pk in &mut self.pending {
-                for id in pk.born.iter_mut().chain(pk.active.iter_mut()) {
-                    if let Some(&r) = rename.get(id) {
-                        *id = r;
-                    }
+        if any_rename {
+            let rename = |id: &mut SegmentId| {
+                if let Ok(i) = live.binary_search(id)
+                    && scratch.rename[i] != NONE
+                {
+                    *id = scratch.rename[i];
                 }
+            };
+            for pk in &mut self.pending {
+                pk.born.iter_mut().for_each(rename);
+                pk.active.iter_mut().for_each(rename);
                 pk.born.sort_unstable();
                 pk.born.dedup();
                 pk.active.sort_unstable();
                 pk.active.dedup();
             }
         }
+    }
 
-        // 3. Give every group its segment (a new one if unlinked) and grow extents.
-        let mut now_live: Vec<SegmentId> = Vec::new();
-        let mut born: Vec<SegmentId> = Vec::new();
+    /// The survivor a previous segment was merged into (itself if none), by its live index.
+    fn renamed(&self, live_index: usize) -> SegmentId {
+        match self.scratch.rename[live_index] {
+            NONE => self.live[live_index],
+            r => r,
+        }
+    }
+
+    /// Step 3, assign: every group gets its segment (the first link's survivor, or a new one: a birth) and
+    /// grows its extent; fills `scratch.now_live` (ascending). Returns the segments born.
+    fn assign(&mut self, groups: &Groups, p: u64) -> Vec<SegmentId> {
+        let mut born = Vec::new();
+        let mut now_live = std::mem::take(&mut self.scratch.now_live);
+        now_live.clear();
         // Links are collected: the previous frame's assignment can be overwritten with this frame's.
         self.prev_segment.fill(NONE);
         for g in 0..groups.len() {
             let (group, links) = (groups.triangles(g), groups.links(g));
             let id = match links.first() {
-                Some(l) => *rename.get(l).unwrap_or(l),
+                Some(l) => self.renamed(self.live.binary_search(l).expect("links point at live segments")),
                 None => {
                     let id = self.next_id;
                     self.next_id += 1;
@@ -383,55 +444,59 @@ impl Segmenter {
             };
             let s = self.segments.get_mut(&id).expect("segment exists");
             s.last = p;
-            merge_sorted(&mut s.extent, group, &mut scratch.merged);
+            merge_sorted(&mut s.extent, group, &mut self.scratch.merged);
             for &t in group {
                 self.prev_segment[t as usize] = id;
             }
-            if !now_live.contains(&id) {
-                now_live.push(id);
-            }
+            now_live.push(id);
         }
         now_live.sort_unstable();
-        scratch.groups = groups;
+        now_live.dedup();
+        self.scratch.now_live = now_live;
+        born
+    }
 
-        // 4. Segments live at the previous frame and not continued have ended at p - 1.
+    /// Step 4, end: segments live at the previous frame and not continued have ended at p - 1 (in the
+    /// previous live order). Makes `now_live` the live set. Returns whether a significant one ended.
+    fn end_continued(&mut self, events: &mut Vec<Event>) -> bool {
         let mut segment_end = false;
-        for s in std::mem::take(&mut self.live) {
-            let id = *rename.get(&s).unwrap_or(&s);
-            if now_live.binary_search(&id).is_ok() {
+        for i in 0..self.live.len() {
+            let id = self.renamed(i);
+            if self.scratch.now_live.binary_search(&id).is_ok() {
                 continue;
             }
-            segment_end |= self.end_segment(id, &mut events);
+            segment_end |= self.end_segment(id, events);
         }
+        std::mem::swap(&mut self.live, &mut self.scratch.now_live);
+        segment_end
+    }
 
-        // 5. Segments that reach both floors now start to count.
-        for &id in &now_live {
-            let seg = self.segments.get_mut(&id).expect("live segment exists");
+    /// Step 5, promote: live segments that reach both floors now start to count.
+    fn promote(&mut self, p: u64, events: &mut Vec<Event>) {
+        for id in &self.live {
+            let seg = self.segments.get_mut(id).expect("live segment exists");
             if !seg.significant && seg.extent.len() >= self.min_triangles && p - seg.first + 1 >= self.min_frames {
                 seg.significant = true;
                 self.counters.significant += 1;
-                events.push(Event::SegmentStarted { segment: id, first: seg.first, frame: p });
+                events.push(Event::SegmentStarted { segment: *id, first: seg.first, frame: p });
             }
         }
-        self.live = now_live.clone();
+    }
 
-        // 6. This frame is a key-frame candidate if it is the first, a segment was born, or one ended.
-        if is_first || !born.is_empty() || segment_end {
-            self.pending.push(PendingKeyFrame {
-                frame: p,
-                time: frame.time,
-                first: is_first,
-                segment_end,
-                born,
-                active: now_live,
-                areas: frame.areas.clone(),
-            });
-        }
-
-        // 7. Emit the key frames that are final (or forced by the lag), in frame order.
-        self.emit_ready(p, false, &mut events);
-        self.collect_garbage();
-        events
+    /// Step 6, queue: this frame is a key-frame candidate (the first, a segment was born, or one ended); its
+    /// buffers come from a resolved candidate when one is spare.
+    fn queue(&mut self, frame: &LabelFrame, first: bool, segment_end: bool, born: Vec<SegmentId>) {
+        let mut pk = self.scratch.spare.pop().unwrap_or_default();
+        pk.frame = frame.index;
+        pk.time = frame.time;
+        pk.first = first;
+        pk.segment_end = segment_end;
+        pk.born = born;
+        pk.active.clear();
+        pk.active.extend_from_slice(&self.live);
+        pk.areas.clear();
+        pk.areas.extend_from_slice(&frame.areas);
+        self.pending.push_back(pk);
     }
 
     /// Ends the stream: every open segment ends, every pending key frame is emitted.
@@ -472,16 +537,19 @@ impl Segmenter {
     }
 
     fn emit_ready(&mut self, now: u64, force_all: bool, events: &mut Vec<Event>) {
-        while let Some(front) = self.pending.first() {
+        while let Some(front) = self.pending.front() {
             let all_ended = front.active.iter().all(|id| self.segments.get(id).is_none_or(|s| s.ended));
             let forced = now.saturating_sub(front.frame) >= self.max_lag;
             if !(all_ended || forced || force_all) {
                 break;
             }
-            let pk = self.pending.remove(0);
+            let pk = self.pending.pop_front().expect("a front exists");
             if let Some(kf) = self.resolve(&pk) {
                 self.counters.key_frames += 1;
                 events.push(Event::KeyFrame(kf));
+            }
+            if self.scratch.spare.len() < SPARE_CANDIDATES {
+                self.scratch.spare.push(pk);
             }
         }
     }
@@ -536,7 +604,7 @@ impl Segmenter {
 
     /// Drops ended segments that no pending key frame can refer to (they ended before its frame).
     fn collect_garbage(&mut self) {
-        let horizon = self.pending.first().map(|p| p.frame).unwrap_or(u64::MAX);
+        let horizon = self.pending.front().map(|p| p.frame).unwrap_or(u64::MAX);
         self.segments.retain(|_, s| !s.ended || s.last >= horizon);
     }
 }
