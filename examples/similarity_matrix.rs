@@ -4,8 +4,8 @@
 //! `cargo run --release --example similarity_matrix [SEQ_DIR...]` — without arguments it uses synthetic
 //! motions (two variants each of two motions).
 
-use strainmatch::batch::{Keep, SequenceRun, segment_frames, segment_sequence, similarity};
 use strainmatch::Config;
+use strainmatch::batch::{Keep, SequenceRun, segment_frames, segment_sequence, similarity};
 use strainmatch::synth::{MotionKind, MotionParams, Shape, generate};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {

@@ -59,11 +59,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     });
     let start = std::time::Instant::now();
     let mut key_frames = 0u64;
-    pipeline.run_threaded(inputs, 16, |e| {
-        key_frames += matches!(e, Event::KeyFrame(_)) as u64;
-        Ok::<(), ()>(())
-    })
-    .expect("the sink never fails");
+    pipeline
+        .run_threaded(inputs, 16, |e| {
+            key_frames += matches!(e, Event::KeyFrame(_)) as u64;
+            Ok::<(), ()>(())
+        })
+        .expect("the sink never fails");
     let secs = start.elapsed().as_secs_f64();
     println!(
         "{n} frames × {} triangles: {key_frames} key frames in {secs:.2} s ({:.0} frames/s), peak RSS {} kB",

@@ -17,22 +17,22 @@ use crate::graph::ged::ProgressFn;
 use crate::pipeline::reference_symbols;
 
 use crate::config::{CodebookMode, Config, SigmaPolicy, SymbolKind};
-use std::convert::Infallible;
 use crate::events::{Event, KeyFrame};
 use crate::io::ReadError;
 use crate::labels::StrainSum;
+use crate::labels::{LabelFrame, smooth_strain};
 use crate::math::Vec3;
 use crate::mesh::{Frame, Topology, TopologyError};
-use crate::labels::{LabelFrame, smooth_strain};
 use crate::pipeline::{
     Chain, FrontStage, Input, Node, Pipeline, PipelineError, PostStage, RunOptions, Tap, events_only,
     inputs_from_positions, run_inline,
 };
-use crate::strain::StrainFrame;
 use crate::render::SegmentBox;
 use crate::segment::Segment;
 use crate::sources::replay::ReplaySource;
 use crate::sources::{FrameSource, SourceItem};
+use crate::strain::StrainFrame;
+use std::convert::Infallible;
 
 /// Why a batch job failed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -211,11 +211,17 @@ fn run_pipeline(
         consumed += 1;
         progress(consumed);
     });
-    let _ = run_inline(&mut chain, counted, RunOptions::default(), events_only(|e| {
-        events.push(e);
-        Ok::<(), Infallible>(())
-    }));
-    let finished = if keep.st { chain.first_mut().second_mut().stage_mut().segmenter_mut().take_finished() } else { Vec::new() };
+    let _ = run_inline(
+        &mut chain,
+        counted,
+        RunOptions::default(),
+        events_only(|e| {
+            events.push(e);
+            Ok::<(), Infallible>(())
+        }),
+    );
+    let finished =
+        if keep.st { chain.first_mut().second_mut().stage_mut().segmenter_mut().take_finished() } else { Vec::new() };
     drop(chain);
     let mut run = SequenceRun { name, topology, events, frames, strain, labels, st: Vec::new(), segments: finished };
     if keep.st {

@@ -154,12 +154,17 @@ impl<'de> Deserialize<'de> for MaxLag {
                 Ok(MaxLag::Frames(n))
             }
             fn visit_i64<E: serde::de::Error>(self, n: i64) -> Result<MaxLag, E> {
-                u64::try_from(n).map(MaxLag::Frames).map_err(|_| E::invalid_value(serde::de::Unexpected::Signed(n), &self))
+                u64::try_from(n)
+                    .map(MaxLag::Frames)
+                    .map_err(|_| E::invalid_value(serde::de::Unexpected::Signed(n), &self))
             }
             fn visit_str<E: serde::de::Error>(self, s: &str) -> Result<MaxLag, E> {
                 match s.trim() {
                     "unlimited" => Ok(MaxLag::Unlimited),
-                    t => t.parse().map(MaxLag::Frames).map_err(|_| E::invalid_value(serde::de::Unexpected::Str(s), &self)),
+                    t => t
+                        .parse()
+                        .map(MaxLag::Frames)
+                        .map_err(|_| E::invalid_value(serde::de::Unexpected::Str(s), &self)),
                 }
             }
         }
@@ -904,14 +909,20 @@ mod tests {
             assert!(text.contains(needle), "missing {needle:?} in:\n{text}");
         }
         // A file's bad values are reported with the file's name.
-        let e = Config::from_toml_str("[ged]\nrefine = \"anneal\"\n", "my.toml", &["ged.method=fast".into()]).unwrap_err();
+        let e =
+            Config::from_toml_str("[ged]\nrefine = \"anneal\"\n", "my.toml", &["ged.method=fast".into()]).unwrap_err();
         let text = e.to_string();
         assert!(text.contains("my.toml: ged.refine") && text.contains("--set: ged.method"), "{text}");
     }
 
     #[test]
     fn the_printed_configuration_reads_back_the_same() {
-        let c = Config::from_toml_str("", "t", &["preset=paper".into(), "segments.max_lag=unlimited".into(), "labels.sigma=window=8".into()]).unwrap();
+        let c = Config::from_toml_str(
+            "",
+            "t",
+            &["preset=paper".into(), "segments.max_lag=unlimited".into(), "labels.sigma=window=8".into()],
+        )
+        .unwrap();
         let text = c.to_toml();
         assert!(text.contains("preset = \"paper\"") && text.contains("max_lag = \"unlimited\""), "{text}");
         assert_eq!(Config::from_toml_str(&text, "printed", &[]).unwrap(), c);

@@ -4,8 +4,8 @@
 
 use std::fs;
 use std::io::{BufWriter, Write};
-use std::sync::atomic::AtomicBool;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicBool;
 
 mod eval_cmd;
 
@@ -503,7 +503,8 @@ fn write_coloured_plys(seq: &Path, dir: &Path, config: &Config, run: &strainmatc
 
 /// Writes frames as `DIR/0000.obj`, `DIR/0001.obj`, ...
 fn write_obj_frames(dir: &Path, faces: &[[u32; 3]], frames: &[Vec<strainmatch::math::Vec3>]) -> Result<()> {
-    strainmatch::io::write_obj_frames(dir, faces, frames).with_context(|| format!("writing frames to {}", dir.display()))
+    strainmatch::io::write_obj_frames(dir, faces, frames)
+        .with_context(|| format!("writing frames to {}", dir.display()))
 }
 
 /// Shows, on the terminal, which reference matches now and when that changes.

@@ -990,10 +990,9 @@ impl PostStage {
                 let window = (update.key_frame + 1 - update.window_start) as u32;
                 out.push(Msg::Event(Event::Match { frame, time, window, best }));
             }
-            Err(e) => out.push(Msg::Event(Event::FrameError {
-                origin: format!("key frame {frame}"),
-                message: e.to_string(),
-            })),
+            Err(e) => {
+                out.push(Msg::Event(Event::FrameError { origin: format!("key frame {frame}"), message: e.to_string() }))
+            }
         }
     }
 }
@@ -1100,15 +1099,25 @@ impl Pipeline {
     /// Runs every input through the chain on this thread and returns all events (tests, batch jobs).
     pub fn run(self, inputs: impl IntoIterator<Item = Input>) -> Vec<Event> {
         let mut events = Vec::new();
-        let _ = run_inline(&mut self.into_chain(), inputs, RunOptions::default(), events_only(|e| {
-            events.push(e);
-            Ok::<(), Infallible>(())
-        }));
+        let _ = run_inline(
+            &mut self.into_chain(),
+            inputs,
+            RunOptions::default(),
+            events_only(|e| {
+                events.push(e);
+                Ok::<(), Infallible>(())
+            }),
+        );
         events
     }
 
     /// Runs the chain one thread per stage with channels of `capacity`; `sink` gets every event in order.
-    pub fn run_threaded<I, E>(self, inputs: I, capacity: usize, sink: impl FnMut(Event) -> Result<(), E>) -> Result<(), E>
+    pub fn run_threaded<I, E>(
+        self,
+        inputs: I,
+        capacity: usize,
+        sink: impl FnMut(Event) -> Result<(), E>,
+    ) -> Result<(), E>
     where
         I: IntoIterator<Item = Input> + Send,
         I::IntoIter: Send,

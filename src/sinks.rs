@@ -247,7 +247,13 @@ impl<'a> Checkpointing<'a> {
         }
     }
 
-    fn save(&mut self, consumed: u64, resume_after: Option<u64>, finished: bool, stages: Vec<crate::pipeline::StageState>) -> Result<(), SinkError> {
+    fn save(
+        &mut self,
+        consumed: u64,
+        resume_after: Option<u64>,
+        finished: bool,
+        stages: Vec<crate::pipeline::StageState>,
+    ) -> Result<(), SinkError> {
         let Some(store) = self.store.as_deref_mut() else { return Ok(()) };
         let started = std::time::Instant::now();
         self.sink.flush()?;

@@ -20,7 +20,11 @@ fn close(a: &Value, b: &Value, at: &str) -> Result<(), String> {
     match (a, b) {
         (Value::Number(x), Value::Number(y)) => {
             let (x, y) = (x.as_f64().unwrap(), y.as_f64().unwrap());
-            if (x - y).abs() <= 1e-9 * x.abs().max(y.abs()).max(1.0) { Ok(()) } else { Err(format!("{at}: {x} != {y}")) }
+            if (x - y).abs() <= 1e-9 * x.abs().max(y.abs()).max(1.0) {
+                Ok(())
+            } else {
+                Err(format!("{at}: {x} != {y}"))
+            }
         }
         (Value::Array(x), Value::Array(y)) if x.len() == y.len() => {
             x.iter().zip(y).enumerate().try_for_each(|(i, (x, y))| close(x, y, &format!("{at}[{i}]")))
@@ -65,7 +69,8 @@ fn the_demo_live_stream_gives_its_golden_log() {
 
 #[test]
 fn a_real_like_recording_replays_to_its_golden_log() {
-    let params = MotionParams { frames: 40, speed: 2.0, around: 12, rings: 25, noise: 0.0005, seed: 11, ..Default::default() };
+    let params =
+        MotionParams { frames: 40, speed: 2.0, around: 12, rings: 25, noise: 0.0005, seed: 11, ..Default::default() };
     let turn = MotionParams { frames: 20, ..params.clone() };
     let seq = concatenate(&[(MotionKind::BendTwo, params), (MotionKind::Rigid, turn)]).unwrap();
     let dir = tempfile::tempdir().unwrap();

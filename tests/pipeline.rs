@@ -270,11 +270,13 @@ fn threaded_runtime_equals_direct_driver() {
         let direct = run_direct(Pipeline::new(&topo, &config).unwrap(), inputs(&seq));
         for capacity in [1, 64] {
             let mut threaded = Vec::new();
-            Pipeline::new(&topo, &config).unwrap().run_threaded(inputs(&seq), capacity, |e| {
-                threaded.push(e);
-                Ok::<(), ()>(())
-            })
-            .unwrap();
+            Pipeline::new(&topo, &config)
+                .unwrap()
+                .run_threaded(inputs(&seq), capacity, |e| {
+                    threaded.push(e);
+                    Ok::<(), ()>(())
+                })
+                .unwrap();
             assert_eq!(threaded, direct, "{kind:?}, capacity {capacity}");
         }
         // And with faults, under both error policies.
@@ -284,11 +286,13 @@ fn threaded_runtime_equals_direct_driver() {
             c.input.on_error = on_error;
             let direct = run_direct(Pipeline::new(&ftopo, &c).unwrap(), faulty.clone());
             let mut threaded = Vec::new();
-            Pipeline::new(&ftopo, &c).unwrap().run_threaded(faulty.clone(), 1, |e| {
-                threaded.push(e);
-                Ok::<(), ()>(())
-            })
-            .unwrap();
+            Pipeline::new(&ftopo, &c)
+                .unwrap()
+                .run_threaded(faulty.clone(), 1, |e| {
+                    threaded.push(e);
+                    Ok::<(), ()>(())
+                })
+                .unwrap();
             assert_eq!(threaded, direct, "faulty input, {on_error:?}");
         }
     }
@@ -329,10 +333,12 @@ fn resampling_to_half_the_rate_halves_the_frames_in_both_drivers() {
         assert!((t - k as f64 / 15.0).abs() < 1e-12, "frame {k} at {t}");
     }
     let mut threaded = Vec::new();
-    Pipeline::new(&topo, &config).unwrap().run_threaded(inputs(&seq), 2, |e| {
-        threaded.push(e);
-        Ok::<(), ()>(())
-    })
-    .unwrap();
+    Pipeline::new(&topo, &config)
+        .unwrap()
+        .run_threaded(inputs(&seq), 2, |e| {
+            threaded.push(e);
+            Ok::<(), ()>(())
+        })
+        .unwrap();
     assert_eq!(threaded, direct);
 }

@@ -9,9 +9,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use proptest::prelude::*;
 use strainmatch::batch::{build_codebook, segment_frames};
-use strainmatch::checkpoint::{
-    Checkpoint, CheckpointError, CheckpointStore, LogPosition, MemoryStore, StreamIdentity,
-};
+use strainmatch::checkpoint::{Checkpoint, CheckpointError, CheckpointStore, LogPosition, MemoryStore, StreamIdentity};
 use strainmatch::config::Config;
 use strainmatch::events::Event;
 use strainmatch::mesh::{Frame, Topology};
@@ -28,13 +26,17 @@ use strainmatch::synth::{MotionKind, MotionParams, generate};
 
 /// A stream of items: frames of a bending tube, with an unreadable file and a hole in the numbering.
 fn items(frames: usize) -> (Vec<SourceItem>, Arc<Vec<[u32; 3]>>) {
-    let seq = generate(MotionKind::BendTwo, &MotionParams { frames, speed: 3.0, around: 10, rings: 21, noise: 0.001, ..Default::default() });
+    let seq = generate(
+        MotionKind::BendTwo,
+        &MotionParams { frames, speed: 3.0, around: 10, rings: 21, noise: 0.001, ..Default::default() },
+    );
     let faces = Arc::new(seq.faces.clone());
     let mut out = Vec::new();
     for (i, p) in seq.frames.iter().enumerate() {
         let index = i as u64;
         if i == 7 {
-            let error = strainmatch::io::ReadError::Content { origin: "frames/0007.obj".into(), reason: "cut short".into() };
+            let error =
+                strainmatch::io::ReadError::Content { origin: "frames/0007.obj".into(), reason: "cut short".into() };
             out.push(SourceItem::Error(SourceError::Read { index, error }));
             continue;
         }
@@ -126,7 +128,11 @@ impl CheckpointStore for DyingStore {
     fn save(&mut self, checkpoint: &Checkpoint) -> Result<(), CheckpointError> {
         self.store.save(checkpoint)?;
         if self.budget == 0 {
-            return Err(CheckpointError::Io { path: "killed".into(), action: "write", source: std::io::Error::other("killed") });
+            return Err(CheckpointError::Io {
+                path: "killed".into(),
+                action: "write",
+                source: std::io::Error::other("killed"),
+            });
         }
         self.budget -= 1;
         Ok(())
@@ -184,7 +190,11 @@ fn killed_at_every_checkpoint_boundary_resumes_to_the_uninterrupted_log() {
             assert!(attempt(&stream, &all, &mut sink.clone(), &mut dying).is_err(), "the kill must interrupt");
             assert!(attempt(&stream, &all, &mut sink.clone(), &mut store.clone()).unwrap());
             let lines = sink.lines();
-            assert!(lines == reference, "killed after checkpoint {boundary}, threaded {threaded}: {}", first_difference(&lines, &reference));
+            assert!(
+                lines == reference,
+                "killed after checkpoint {boundary}, threaded {threaded}: {}",
+                first_difference(&lines, &reference)
+            );
         }
     }
 }
@@ -213,7 +223,11 @@ fn killed_at_random_points_again_and_again_resumes_to_the_uninterrupted_log() {
                 assert!(kills < 200);
             }
             let lines = sink.lines();
-            assert!(lines == reference, "trial {trial}, {kills} kills, threaded {threaded}: {}", first_difference(&lines, &reference));
+            assert!(
+                lines == reference,
+                "trial {trial}, {kills} kills, threaded {threaded}: {}",
+                first_difference(&lines, &reference)
+            );
         }
     }
 }
@@ -222,7 +236,10 @@ fn killed_at_random_points_again_and_again_resumes_to_the_uninterrupted_log() {
 fn a_paced_replay_paused_by_shutdown_resumes_to_the_same_log() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("seq");
-    let seq = generate(MotionKind::BendTwo, &MotionParams { frames: 30, speed: 3.0, around: 10, rings: 21, ..Default::default() });
+    let seq = generate(
+        MotionKind::BendTwo,
+        &MotionParams { frames: 30, speed: 3.0, around: 10, rings: 21, ..Default::default() },
+    );
     strainmatch::io::write_obj_frames(&dir, &seq.faces, &seq.frames).unwrap();
     let config = config();
     let stream = Stream::new(dir.display().to_string(), &config);
@@ -237,7 +254,11 @@ fn a_paced_replay_paused_by_shutdown_resumes_to_the_same_log() {
         sink.lines()
     };
     // The fake clock advanced by the recording's duration without anyone waiting.
-    assert!((strainmatch::sources::Clock::now(&clock) - 29.0 / 30.0).abs() < 1e-9, "{}", strainmatch::sources::Clock::now(&clock));
+    assert!(
+        (strainmatch::sources::Clock::now(&clock) - 29.0 / 30.0).abs() < 1e-9,
+        "{}",
+        strainmatch::sources::Clock::now(&clock)
+    );
     for stop_at in [1u64, 5, 13, 22] {
         let (sink, store) = (MemorySink::new(), MemoryStore::new());
         let shutdown = AtomicBool::new(false);
@@ -252,13 +273,21 @@ fn a_paced_replay_paused_by_shutdown_resumes_to_the_same_log() {
             read += 1;
             source.next_item()
         });
-        let out = live::run(&stream, Start::Fresh, items, &mut sink.clone(), Some(&mut store.clone()), Some(&shutdown)).unwrap();
+        let out = live::run(&stream, Start::Fresh, items, &mut sink.clone(), Some(&mut store.clone()), Some(&shutdown))
+            .unwrap();
         assert_eq!(out.ending, Some(strainmatch::pipeline::Ending::Pause));
         let start = live::start(&stream, Some(&mut store.clone()), None, false).unwrap();
         assert_eq!(start.resume_after(), Some(stop_at - 1));
         let mut source = open(start.resume_after(), &clock);
-        live::run(&stream, start, std::iter::from_fn(|| source.next_item()), &mut sink.clone(), Some(&mut store.clone()), None)
-            .unwrap();
+        live::run(
+            &stream,
+            start,
+            std::iter::from_fn(|| source.next_item()),
+            &mut sink.clone(),
+            Some(&mut store.clone()),
+            None,
+        )
+        .unwrap();
         let lines = sink.lines();
         assert!(lines == reference, "paused after {stop_at} frames: {}", first_difference(&lines, &reference));
     }
@@ -309,7 +338,9 @@ fn every_chain_gives_the_same_messages_inline_and_threaded() {
             segment_frames(k.name(), &s.faces, &s.frames, &config, Default::default()).unwrap()
         })
         .collect();
-    let codebook = Arc::new(build_codebook(&lib, &Config::from_toml_str("", "t", &["codebook.k=2".into()]).unwrap(), None).unwrap());
+    let codebook = Arc::new(
+        build_codebook(&lib, &Config::from_toml_str("", "t", &["codebook.k=2".into()]).unwrap(), None).unwrap(),
+    );
     let with_library = both_drivers(
         || {
             let mut p = Pipeline::new(&topology, &config).unwrap();
@@ -321,7 +352,13 @@ fn every_chain_gives_the_same_messages_inline_and_threaded() {
     );
     assert!(with_library.iter().any(|m| m.contains("Match")), "the library chain matches");
     // Under on_error = stop the front stage ends the stream itself.
-    let stop = Config { input: strainmatch::config::InputSettings { on_error: strainmatch::config::OnError::Stop, ..config.input.clone() }, ..config.clone() };
+    let stop = Config {
+        input: strainmatch::config::InputSettings {
+            on_error: strainmatch::config::OnError::Stop,
+            ..config.input.clone()
+        },
+        ..config.clone()
+    };
     let stopped = both_drivers(|| Pipeline::new(&topology, &stop).unwrap().into_chain(), &inputs, 2);
     assert!(stopped.iter().filter(|m| m.contains("FrameError")).count() == 1);
     // A batch chain: strain tapped between the front stage and the labels.
