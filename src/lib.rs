@@ -19,6 +19,7 @@ pub mod config;
 pub mod demo;
 pub mod eval;
 pub mod events;
+pub mod export;
 pub mod graph;
 pub mod io;
 pub mod labels;

@@ -15,11 +15,11 @@ use indicatif::{ProgressBar, ProgressStyle};
 use std::sync::Arc;
 use std::sync::atomic::Ordering;
 
-use strainmatch::batch::Keep;
 use strainmatch::checkpoint::{CheckpointStore, FileStore};
 use strainmatch::codebook::Codebook;
 use strainmatch::config::Config;
 use strainmatch::events::Event;
+use strainmatch::export::{SegmentOutputs, matrix_csv};
 use strainmatch::pipeline::PostStage;
 use strainmatch::render;
 use strainmatch::runtime::live::{self, Start, Stream};
@@ -339,52 +339,28 @@ fn progress_bar(total: u64, what: &str) -> ProgressBar {
 
 fn cmd_segment(args: SegmentArgs) -> Result<()> {
     let config = args.config.load()?;
-    let keep = Keep {
-        strain: args.dump_strain.is_some(),
-        labels: args.dump_labels.is_some() || args.image.is_some() || args.ply_dir.is_some(),
-        st: args.dump_st.is_some() || args.image.is_some() || args.ply_dir.is_some(),
+    let outputs = SegmentOutputs {
+        strain: args.dump_strain,
+        labels: args.dump_labels,
+        st: args.dump_st,
+        image: args.image,
+        ply_dir: args.ply_dir,
+        dot_dir: args.dot_dir,
     };
     let post = match &args.library {
         Some(p) => Some(PostStage::with_codebook(Arc::new(Codebook::load(p)?), &config)?),
         None => None,
     };
     let bar = progress_bar(0, "segment");
-    let run = strainmatch::batch::segment_sequence_with(&args.seq, &config, keep, post, &mut |done, total| {
-        bar.set_length(total);
-        bar.set_position(done);
-    })?;
+    let run =
+        strainmatch::batch::segment_sequence_with(&args.seq, &config, outputs.keep(), post, &mut |done, total| {
+            bar.set_length(total);
+            bar.set_position(done);
+        })?;
     bar.finish_and_clear();
-    let key_frames = run.key_frames().len();
     write_events(args.events.as_deref(), run.events.iter().cloned())?;
-    let (rows, n) = (run.frames.len(), run.topology.triangle_count());
-    if let Some(p) = &args.dump_strain {
-        let flat: Vec<f64> = run.strain.iter().flatten().copied().collect();
-        strainmatch::io::npy::write_npy_f64(p, rows, n, &flat).with_context(|| format!("writing {}", p.display()))?;
-    }
-    let as_u8 = |m: &[Vec<bool>]| -> Vec<u8> { m.iter().flatten().map(|&b| b as u8).collect() };
-    if let Some(p) = &args.dump_labels {
-        strainmatch::io::npy::write_npy_u8(p, rows, n, &as_u8(&run.labels))
-            .with_context(|| format!("writing {}", p.display()))?;
-    }
-    if let Some(p) = &args.dump_st {
-        strainmatch::io::npy::write_npy_u8(p, rows, n, &as_u8(&run.st))
-            .with_context(|| format!("writing {}", p.display()))?;
-    }
-    if let Some(p) = &args.image {
-        let img = render::space_time_image(&run.labels, &run.st, &run.segment_boxes(), 1200);
-        img.write_png(p).with_context(|| format!("writing {}", p.display()))?;
-    }
-    if let Some(dir) = &args.ply_dir {
-        write_coloured_plys(&args.seq, dir, &config, &run)?;
-    }
-    if let Some(dir) = &args.dot_dir {
-        fs::create_dir_all(dir)?;
-        for k in run.key_frames() {
-            let name = format!("key_{:05}", k.frame);
-            fs::write(dir.join(format!("{name}.dot")), k.graph.to_dot(&name))?;
-        }
-    }
-    tracing::info!(sequence = %run.name, frames = rows, triangles = n, key_frames, "segmented");
+    outputs.write(&args.seq, &config, &run)?;
+    tracing::info!(sequence = %run.name, frames = run.frames.len(), key_frames = run.key_frames().len(), "segmented");
     Ok(())
 }
 
@@ -475,85 +451,26 @@ fn cmd_synth(cmd: SynthCommand) -> Result<()> {
     }
 }
 
-/// Writes every processed frame of `seq` as `DIR/frame_NNNNN.ply`, faces coloured by their label and ST.
-fn write_coloured_plys(seq: &Path, dir: &Path, config: &Config, run: &strainmatch::batch::SequenceRun) -> Result<()> {
-    fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    let mut source = ReplaySource::open(seq, &config.input, None)?;
-    let faces = run.topology.faces();
-    let mut colours = vec![[0u8; 3]; faces.len()];
-    while let Some(item) = source.next_item() {
-        let SourceItem::Frame(frame) = item else { continue };
-        let Ok(row) = run.frames.binary_search(&frame.index) else { continue };
-        for (t, c) in colours.iter_mut().enumerate() {
-            *c = render::category(run.labels[row][t], run.st[row][t]);
-        }
-        let path = dir.join(format!("frame_{:05}.ply", frame.index));
-        let mut w = BufWriter::new(fs::File::create(&path).with_context(|| format!("creating {}", path.display()))?);
-        strainmatch::io::write_ply(
-            &mut w,
-            &frame.positions,
-            faces,
-            Some(&colours),
-            strainmatch::io::PlyFormat::BinaryLittleEndian,
-        )?;
-        w.flush()?;
-    }
-    Ok(())
-}
-
 /// Writes frames as `DIR/0000.obj`, `DIR/0001.obj`, ...
 fn write_obj_frames(dir: &Path, faces: &[[u32; 3]], frames: &[Vec<strainmatch::math::Vec3>]) -> Result<()> {
     strainmatch::io::write_obj_frames(dir, faces, frames)
         .with_context(|| format!("writing frames to {}", dir.display()))
 }
 
-/// Shows, on the terminal, which reference matches now and when that changes.
-#[derive(Default)]
+/// The live view on stderr (when enabled).
 struct LiveView {
-    current: Option<String>,
+    view: strainmatch::export::LiveView,
     enabled: bool,
 }
 
 impl LiveView {
     fn new(enabled: bool) -> Self {
-        Self { current: None, enabled }
+        Self { view: Default::default(), enabled }
     }
 
     fn show(&mut self, event: &Event) {
-        if !self.enabled {
-            return;
-        }
-        match event {
-            Event::Match { frame, time, best, .. } => {
-                let Some(top) = best.first() else { return };
-                let others: Vec<String> =
-                    best.iter().skip(1).map(|b| format!("{} {:.0}%", b.reference, 100.0 * b.rho)).collect();
-                // A change of class (the name up to its first '/') is what a person watches for.
-                let class = |n: &str| n.split('/').next().unwrap_or(n).to_string();
-                let changed = self.current.as_deref().map(class) != Some(class(&top.reference));
-                let marker = if changed { "▶" } else { " " };
-                eprintln!(
-                    "{marker} t={time:7.2}s frame {frame:>6}  {:<28} ρ {:>5.1}%  δ {:>7.3}   {}",
-                    top.reference,
-                    100.0 * top.rho,
-                    top.delta,
-                    others.join(", ")
-                );
-                if changed {
-                    if let Some(old) = &self.current {
-                        eprintln!("  (switched from {old})");
-                    }
-                    self.current = Some(top.reference.clone());
-                }
-            }
-            Event::FrameError { origin, message } => eprintln!("! {origin}: {message}"),
-            Event::Gap { after_number, missing } => {
-                eprintln!("! gap after frame file {after_number}: {} missing", missing.len())
-            }
-            Event::Summary { frames, key_frames, errors, .. } => {
-                eprintln!("done: {frames} frames, {key_frames} key frames, {errors} errors")
-            }
-            _ => {}
+        if self.enabled {
+            self.view.lines(event).iter().for_each(|l| eprintln!("{l}"));
         }
     }
 }
@@ -602,24 +519,6 @@ fn cmd_demo(args: DemoArgs) -> Result<()> {
         out.display()
     );
     Ok(())
-}
-
-fn matrix_csv(names: &[String], m: &[Vec<f64>]) -> String {
-    let quote = |s: &str| format!("\"{}\"", s.replace('"', "\"\""));
-    let mut out = String::from("name");
-    for n in names {
-        out.push(',');
-        out.push_str(&quote(n));
-    }
-    out.push('\n');
-    for (i, row) in m.iter().enumerate() {
-        out.push_str(&quote(&names[i]));
-        for v in row {
-            out.push_str(&format!(",{v:.6}"));
-        }
-        out.push('\n');
-    }
-    out
 }
 
 fn segment_with_progress(seqs: &[PathBuf], config: &Config) -> Result<Vec<strainmatch::batch::SequenceRun>> {

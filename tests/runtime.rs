@@ -167,7 +167,7 @@ fn attempt(
 
 fn uninterrupted(stream: &Stream<'_>, all: &[SourceItem]) -> Vec<String> {
     let mut sink = MemorySink::new();
-    live::run(stream, Start::Fresh, all.to_vec().into_iter(), &mut sink, None, None).unwrap();
+    live::run(stream, Start::Fresh, all.iter().cloned(), &mut sink, None, None).unwrap();
     sink.lines()
 }
 
