@@ -4,7 +4,6 @@
 //!
 //! This module owns no I/O: readers live in [`crate::io`]. It does not resample or compute strain.
 
-use std::collections::HashMap;
 use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
@@ -101,9 +100,15 @@ pub enum TopologyError {
 
 /// Fixed connectivity: vertex count, triangles, and which triangles share an edge.
 ///
-/// Two triangles are spatial neighbours when they share an edge (both endpoints). A non-manifold edge
-/// (three or more faces) makes all of its faces pairwise neighbours. Triangles that repeat a vertex
-/// (`[a, a, b]`) are kept: they are degenerate and get zero strain, but they still have neighbours.
+/// Two triangles are spatial neighbours when they share an edge (both endpoints). The faces of a
+/// non-manifold edge (a fan of `k >= 3` faces) are linked in a ring, in face order: each is a
+/// neighbour of the next and the previous one around the edge, so adjacency stays linear in the number
+/// of faces whatever the input (`k` faces on one edge give `2k` links, not `k(k-1)`). For `k = 3` the
+/// ring is every pair, as before; for larger fans two faces are connected through the ones between
+/// them. A ring was chosen over a star through a virtual node because every consumer (segments, 1-ring
+/// smoothing, key-frame graphs) reads triangle-to-triangle lists and stays unchanged. Triangles that
+/// repeat a vertex (`[a, a, b]`) are kept: they are degenerate and get zero strain, but they still have
+/// neighbours.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Topology {
     vertex_count: usize,
@@ -112,6 +117,51 @@ pub struct Topology {
     offsets: Vec<u32>,
     /// Neighbour triangle indices, sorted ascending per triangle, without duplicates.
     neighbours: Vec<u32>,
+}
+
+/// CSR triangle adjacency of `faces`: undirected edges sorted with their faces, then each edge's
+/// faces linked in a ring (two faces: one link; `k >= 3`: `k` links). Linear memory, `O(T log T)` time.
+fn edge_adjacency(faces: &[[u32; 3]]) -> (Vec<u32>, Vec<u32>) {
+    let mut edges: Vec<(u32, u32, u32)> = Vec::with_capacity(faces.len() * 3);
+    for (f, tri) in faces.iter().enumerate() {
+        for k in 0..3 {
+            let (a, b) = (tri[k], tri[(k + 1) % 3]);
+            if a != b {
+                edges.push((a.min(b), a.max(b), f as u32));
+            }
+        }
+    }
+    edges.sort_unstable();
+    edges.dedup();
+    let mut links: Vec<(u32, u32)> = Vec::with_capacity(edges.len() * 2);
+    let mut start = 0;
+    while start < edges.len() {
+        let key = (edges[start].0, edges[start].1);
+        let end = start + edges[start..].iter().take_while(|e| (e.0, e.1) == key).count();
+        let fan = &edges[start..end];
+        let k = fan.len();
+        if k >= 2 {
+            // A pair is one link; a ring of k >= 3 faces closes back to the first.
+            let count = if k == 2 { 1 } else { k };
+            for i in 0..count {
+                let (x, y) = (fan[i].2, fan[(i + 1) % k].2);
+                links.push((x, y));
+                links.push((y, x));
+            }
+        }
+        start = end;
+    }
+    links.sort_unstable();
+    links.dedup();
+    let mut offsets = Vec::with_capacity(faces.len() + 1);
+    offsets.push(0u32);
+    let mut at = 0;
+    for t in 0..faces.len() as u32 {
+        at += links[at..].iter().take_while(|l| l.0 == t).count();
+        offsets.push(at as u32);
+    }
+    let neighbours = links.into_iter().map(|l| l.1).collect();
+    (offsets, neighbours)
 }
 
 impl Topology {
@@ -135,39 +185,7 @@ impl Topology {
                 }
             }
         }
-        // Map each undirected edge to the triangles that carry it.
-        let mut by_edge: HashMap<(u32, u32), Vec<u32>> = HashMap::with_capacity(faces.len() * 2);
-        for (f, tri) in faces.iter().enumerate() {
-            for k in 0..3 {
-                let (a, b) = (tri[k], tri[(k + 1) % 3]);
-                if a == b {
-                    continue;
-                }
-                let key = if a < b { (a, b) } else { (b, a) };
-                let list = by_edge.entry(key).or_default();
-                if list.last() != Some(&(f as u32)) {
-                    list.push(f as u32);
-                }
-            }
-        }
-        let mut adjacency: Vec<Vec<u32>> = vec![Vec::new(); faces.len()];
-        for list in by_edge.values() {
-            for (x, &a) in list.iter().enumerate() {
-                for &b in &list[x + 1..] {
-                    adjacency[a as usize].push(b);
-                    adjacency[b as usize].push(a);
-                }
-            }
-        }
-        let mut offsets = Vec::with_capacity(faces.len() + 1);
-        let mut neighbours = Vec::new();
-        offsets.push(0);
-        for mut list in adjacency {
-            list.sort_unstable();
-            list.dedup();
-            neighbours.extend_from_slice(&list);
-            offsets.push(neighbours.len() as u32);
-        }
+        let (offsets, neighbours) = edge_adjacency(&faces);
         Ok(Self { vertex_count, faces, offsets, neighbours })
     }
 
@@ -260,6 +278,60 @@ mod tests {
         assert_eq!(topo.neighbours(1), &[0, 2]);
         assert_eq!(topo.neighbours(2), &[0, 1]);
         assert_eq!(topo.neighbours(3), &[] as &[u32]);
+    }
+
+    /// Plain oracle: every edge's faces in face order, pairwise when at most three, else a ring.
+    fn oracle(faces: &[[u32; 3]]) -> Vec<Vec<u32>> {
+        let mut by_edge: std::collections::BTreeMap<(u32, u32), Vec<u32>> = Default::default();
+        for (f, t) in faces.iter().enumerate() {
+            for k in 0..3 {
+                let (a, b) = (t[k], t[(k + 1) % 3]);
+                if a != b {
+                    let list = by_edge.entry((a.min(b), a.max(b))).or_default();
+                    if !list.contains(&(f as u32)) {
+                        list.push(f as u32);
+                    }
+                }
+            }
+        }
+        let mut adj = vec![std::collections::BTreeSet::new(); faces.len()];
+        for list in by_edge.values() {
+            let k = list.len();
+            for i in 0..k {
+                for j in 0..k {
+                    let ring = j == (i + 1) % k || i == (j + 1) % k;
+                    if i != j && (k <= 3 || ring) {
+                        adj[list[i] as usize].insert(list[j]);
+                    }
+                }
+            }
+        }
+        adj.into_iter().map(|s| s.into_iter().collect()).collect()
+    }
+
+    #[test]
+    fn adjacency_matches_the_oracle_on_random_soups() {
+        let mut rng = crate::rng::SplitMix64::new(11);
+        for case in 0..200 {
+            let v = 3 + (case % 7) as u32;
+            let faces: Vec<[u32; 3]> = (0..1 + case % 40)
+                .map(|_| std::array::from_fn(|_| (rng.uniform(0.0, f64::from(v)) as u32).min(v - 1)))
+                .collect();
+            let topo = Topology::new(v as usize, faces.clone()).unwrap();
+            let want = oracle(&faces);
+            for (t, w) in want.iter().enumerate() {
+                assert_eq!(topo.neighbours(t), w.as_slice(), "case {case} triangle {t} of {faces:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_fan_of_many_faces_on_one_edge_is_linear() {
+        // 10,000 copies of one triangle: each face has two ring neighbours, not 9,999.
+        let topo = Topology::new(3, vec![[0, 1, 2]; 10_000]).unwrap();
+        assert_eq!(topo.neighbours(0), &[1, 9_999]);
+        assert_eq!(topo.neighbours(5), &[4, 6]);
+        assert!((0..10_000).all(|t| topo.neighbours(t).len() == 2));
     }
 
     #[test]
