@@ -188,13 +188,16 @@ impl Default for InputSettings {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ResampleSettings {
-    /// Target frame rate; 0 turns resampling off.
+    /// Target frame rate; 0 turns resampling off (at most [`crate::io::resample::MAX_FPS`]).
     pub fps: f64,
+    /// Widest gap between two input frames (seconds) that is interpolated across; wider gaps restart
+    /// the resampling at the later frame and give a `frame_error` event.
+    pub max_gap: f64,
 }
 
 impl Default for ResampleSettings {
     fn default() -> Self {
-        Self { fps: 0.0 }
+        Self { fps: 0.0, max_gap: 1.0 }
     }
 }
 
@@ -585,7 +588,15 @@ impl Config {
         };
         check(self.preset.parse::<Preset>().is_ok(), "preset must be strainmatch or paper");
         check(self.input.fps > 0.0 && self.input.fps.is_finite(), "input.fps must be a positive number");
-        check(self.resample.fps >= 0.0 && self.resample.fps.is_finite(), "resample.fps must be >= 0 (0 = off)");
+        check(
+            self.resample.fps >= 0.0 && self.resample.fps <= crate::io::resample::MAX_FPS,
+            "resample.fps must be in [0, 1000] (0 = off)",
+        );
+        check(
+            self.resample.max_gap > 0.0
+                && self.resample.max_gap * self.resample.fps <= crate::io::resample::MAX_FRAMES_PER_GAP,
+            "resample.max_gap must be > 0 and max_gap * fps at most 100000 frames",
+        );
         check(self.strain.cap > 0.0, "strain.cap must be > 0");
         check(self.labels.sigma_scale > 0.0, "labels.sigma_scale must be > 0");
         check(self.labels.tau > 0.0 && self.labels.tau < 1.0, "labels.tau must be in (0, 1)");

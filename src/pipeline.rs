@@ -144,7 +144,8 @@ impl FrontStage {
             topology: topology.clone(),
             strain: StrainStage::new(topology, &config.strain),
             on_error: config.input.on_error,
-            resampler: (config.resample.fps > 0.0).then(|| Resampler::new(config.resample.fps)),
+            resampler: (config.resample.fps > 0.0)
+                .then(|| Resampler::with_max_gap(config.resample.fps, config.resample.max_gap)),
             last_index: None,
             last_position: None,
             last_time: None,
@@ -180,7 +181,26 @@ impl FrontStage {
                 self.last_time = Some(frame.time);
                 match &mut self.resampler {
                     None => vec![FrontOutput::Strain(self.strain.push(&frame))],
-                    Some(r) => r.push(frame).iter().map(|f| FrontOutput::Strain(self.strain.push(f))).collect(),
+                    Some(r) => {
+                        let origin = frame.origin.clone();
+                        let frames = r.push(frame);
+                        let mut out = match r.take_gap() {
+                            Some(gap) => {
+                                let message = format!(
+                                    "{:.6} s after {}: more than resample.max_gap, not interpolated across; \
+                                     resampling restarts at this frame",
+                                    gap.seconds, gap.from
+                                );
+                                reject(self, origin, message)
+                            }
+                            None => Vec::new(),
+                        };
+                        if matches!(out.last(), Some(FrontOutput::Stop(_))) {
+                            return out;
+                        }
+                        out.extend(frames.iter().map(|f| FrontOutput::Strain(self.strain.push(f))));
+                        out
+                    }
                 }
             }
             Input::Error { origin, message, position } => {

@@ -6,16 +6,40 @@
 //! Outputs are renumbered `0, 1, 2, ...`; the faces are the later input's. Input frames must have
 //! increasing times and equal vertex counts (the topology check upstream guarantees both); a frame that
 //! does not is dropped and counted ([`Resampler::dropped`]).
+//!
+//! Bounds: two inputs more than `max_gap` seconds apart are not interpolated across: resampling restarts
+//! at the later frame as at a first one (numbering goes on) and [`Resampler::take_gap`] reports it, so
+//! that one push never yields more than `max_gap · fps + 1` frames (the configuration also bounds `fps`,
+//! see [`MAX_FPS`]).
 
 use crate::mesh::Frame;
 
 /// Relative tolerance when an output time coincides with an input time.
 const TIME_EPS: f64 = 1e-9;
 
+/// The largest `resample.fps` the configuration accepts.
+pub const MAX_FPS: f64 = 1000.0;
+/// The largest number of frames one input may make (`resample.max_gap · resample.fps`).
+pub const MAX_FRAMES_PER_GAP: f64 = 100_000.0;
+
+/// A gap between two inputs wider than `max_gap`, which the resampler did not fill.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SkippedGap {
+    /// Origin of the frame before the gap.
+    pub from: String,
+    /// Seconds between the two frames.
+    pub seconds: f64,
+}
+
 /// Resamples pushed frames to `fps` frames per second.
 #[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct Resampler {
     fps: f64,
+    /// Widest gap (seconds) interpolated across.
+    #[serde(default = "default_max_gap")]
+    max_gap: f64,
+    #[serde(skip)]
+    gap: Option<SkippedGap>,
     previous: Option<Frame>,
     /// Integer time index of the next output (`t = next_k / fps`).
     next_k: i64,
@@ -23,10 +47,24 @@ pub struct Resampler {
     dropped: u64,
 }
 
+fn default_max_gap() -> f64 {
+    crate::config::ResampleSettings::default().max_gap
+}
+
 impl Resampler {
-    /// A resampler to `fps` (> 0, finite; validated in the configuration).
+    /// A resampler to `fps` (> 0, finite; validated in the configuration) with the default `max_gap`.
     pub fn new(fps: f64) -> Self {
-        Self { fps, previous: None, next_k: 0, emitted: 0, dropped: 0 }
+        Self::with_max_gap(fps, default_max_gap())
+    }
+
+    /// A resampler to `fps` that does not interpolate across gaps wider than `max_gap` seconds.
+    pub fn with_max_gap(fps: f64, max_gap: f64) -> Self {
+        Self { fps, max_gap, gap: None, previous: None, next_k: 0, emitted: 0, dropped: 0 }
+    }
+
+    /// The gap the last [`Resampler::push`] did not fill, if any (taken: a second call returns `None`).
+    pub fn take_gap(&mut self) -> Option<SkippedGap> {
+        self.gap.take()
     }
 
     /// Input frames ignored because their time did not increase or their vertex count changed.
@@ -45,8 +83,16 @@ impl Resampler {
     /// Feeds the next input frame; returns the output frames that are now determined.
     pub fn push(&mut self, frame: Frame) -> Vec<Frame> {
         let mut out = Vec::new();
-        let Some(prev) = self.previous.take() else {
-            self.next_k = (frame.time * self.fps - TIME_EPS).ceil() as i64;
+        let prev = match self.previous.take() {
+            Some(prev) if frame.time - prev.time > self.max_gap && frame.positions.len() == prev.positions.len() => {
+                self.gap = Some(SkippedGap { from: prev.origin.clone(), seconds: frame.time - prev.time });
+                None
+            }
+            other => other,
+        };
+        let Some(prev) = prev else {
+            // The first frame, or the first after a gap: outputs start at the first grid time not before it.
+            self.next_k = ((frame.time * self.fps - TIME_EPS).ceil() as i64).max(self.next_k);
             if Self::close(self.out_time(), frame.time) {
                 out.push(self.output(&frame, &frame, 0.0));
             }
@@ -79,7 +125,7 @@ impl Resampler {
     /// Ends the stream: returns the outputs still pending (none with this scheme: every output up to the
     /// last input's time has been emitted by `push`), and resets the resampler for a new stream.
     pub fn finish(&mut self) -> Vec<Frame> {
-        *self = Self::new(self.fps);
+        *self = Self::with_max_gap(self.fps, self.max_gap);
         Vec::new()
     }
 
@@ -165,6 +211,30 @@ mod tests {
                 assert!((g.positions[0][1] - 2.0 * w.1).abs() < 1e-12);
             }
         }
+    }
+
+    #[test]
+    fn a_gap_wider_than_max_gap_restarts_instead_of_filling() {
+        let mut r = Resampler::with_max_gap(10.0, 1.0);
+        let mut got = r.push(frame(0, 0.0, 0.0));
+        got.extend(r.push(frame(1, 0.5, 5.0)));
+        assert_eq!(r.take_gap(), None);
+        // 1000 seconds later: no 10,000 frames, one restart.
+        got.extend(r.push(frame(2, 1000.0, 7.0)));
+        let gap = r.take_gap().expect("gap reported");
+        assert_eq!(gap.from, "f1");
+        assert!((gap.seconds - 999.5).abs() < 1e-9);
+        assert_eq!(r.take_gap(), None);
+        got.extend(r.push(frame(3, 1000.2, 9.0)));
+        let xs: Vec<f64> = got.iter().map(|f| f.positions[0][0]).collect();
+        assert_eq!(xs[..6], [0.0, 1.0, 2.0, 3.0, 4.0, 5.0]);
+        assert_eq!(xs[6..], [7.0, 8.0, 9.0]);
+        assert!(got.iter().enumerate().all(|(i, f)| f.index == i as u64));
+        // A gap of exactly max_gap is still filled.
+        let mut r = Resampler::with_max_gap(10.0, 1.0);
+        r.push(frame(0, 0.0, 0.0));
+        assert_eq!(r.push(frame(1, 1.0, 1.0)).len(), 10);
+        assert_eq!(r.take_gap(), None);
     }
 
     #[test]
