@@ -723,7 +723,14 @@ fn cmd_library_show(args: LibraryShowArgs) -> Result<()> {
     writeln!(out, "training: {} graphs, {} distinct", cb.training.graphs, cb.training.distinct_graphs)?;
     for r in &cb.references {
         let labels: Vec<String> = r.labels.iter().map(|l| l.to_string()).collect();
-        writeln!(out, "{:<32} {:>4} key frames: {}", r.name, r.labels.len(), labels.join(" "))?;
+        // Names come from the file: control characters (ANSI escapes, newlines) are shown escaped.
+        writeln!(
+            out,
+            "{:<32} {:>4} key frames: {}",
+            r.name.escape_debug().to_string(),
+            r.labels.len(),
+            labels.join(" ")
+        )?;
     }
     Ok(())
 }
@@ -856,12 +863,21 @@ fn run_live(
                 match source.next_item() {
                     Some(SourceItem::Frame(f)) => break f,
                     Some(item) => early.push(Input::from(item)),
-                    // Stopped before anything arrived: nothing to do.
-                    None if shutdown.load(Ordering::Relaxed) => return Ok(()),
+                    // Stopped before anything arrived: nothing to do but say what was not taken.
+                    None if shutdown.load(Ordering::Relaxed) => {
+                        for input in &early {
+                            if let Input::Error { message, .. } = input {
+                                eprintln!("strainmatch: {message}");
+                            }
+                        }
+                        return Ok(());
+                    }
                     None => bail!("the stream ended before its first readable frame"),
                 }
             };
-            let faces = first.faces.clone().context("the first frame carries no faces")?;
+            let faces = first.faces.clone().with_context(|| {
+                format!("{}: the first frame carries no faces; it fixes the topology, so it must be an OBJ or PLY with faces", first.origin)
+            })?;
             let topology = Topology::from_shared(first.positions.len(), faces)
                 .map_err(|e| anyhow::anyhow!("{}: {e}", first.origin))?;
             let mut pipeline = Pipeline::new(&topology, config)?;

@@ -66,7 +66,9 @@ impl From<SourceItem> for Input {
             SourceItem::Error(e) => {
                 let origin = match &e {
                     SourceError::Read { error, .. } | SourceError::Rejected { error, .. } => read_error_origin(error),
-                    SourceError::Late { path, .. } | SourceError::Source { path, .. } => path.clone(),
+                    SourceError::Late { path, .. }
+                    | SourceError::Incomplete { path, .. }
+                    | SourceError::Source { path, .. } => path.clone(),
                 };
                 Input::Error { origin, message: e.to_string(), position: e.index() }
             }

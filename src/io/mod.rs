@@ -132,9 +132,38 @@ pub fn parse_mesh(bytes: &[u8], format: MeshFormat, origin: &str) -> Result<Mesh
     }
 }
 
-/// Reads an OBJ or PLY file (chosen by extension), the file read whole into one buffer.
+/// Reads an OBJ or PLY file (chosen by extension), the file read whole into one buffer. Only a regular
+/// file (or a symlink to one) is read: see [`read_regular_file`].
 pub fn read_mesh_file(path: &Path) -> Result<MeshData, ReadError> {
     let format = MeshFormat::of_path(path).ok_or_else(|| ReadError::Extension { path: path.display().to_string() })?;
-    let bytes = std::fs::read(path).map_err(|e| ReadError::io(path, &e))?;
+    let bytes = read_regular_file(path)?;
     parse_mesh(&bytes, format, &path.display().to_string())
+}
+
+/// Reads a whole file that is a regular file (following symlinks). A FIFO, device, socket or directory
+/// is refused without blocking: the file is opened non-blocking and checked with `fstat` on the open
+/// handle (no race between the check and the read), so a link to `/dev/zero` or to a FIFO with no
+/// writer is an error naming it, not an endless or blocked read. The read stops at the size `fstat`
+/// gave plus one byte, so a file that grows meanwhile is not followed.
+pub fn read_regular_file(path: &Path) -> Result<Vec<u8>, ReadError> {
+    use std::io::Read;
+    let mut options = std::fs::OpenOptions::new();
+    options.read(true);
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::OpenOptionsExt;
+        options.custom_flags(libc::O_NONBLOCK);
+    }
+    let file = options.open(path).map_err(|e| ReadError::io(path, &e))?;
+    let meta = file.metadata().map_err(|e| ReadError::io(path, &e))?;
+    if !meta.is_file() {
+        return Err(ReadError::Content {
+            origin: path.display().to_string(),
+            reason: "not a regular file (a FIFO, device, socket or directory); only regular files are frames".into(),
+        });
+    }
+    let len = meta.len();
+    let mut bytes = Vec::with_capacity(usize::try_from(len).unwrap_or(0));
+    file.take(len.saturating_add(1)).read_to_end(&mut bytes).map_err(|e| ReadError::io(path, &e))?;
+    Ok(bytes)
 }

@@ -5,6 +5,10 @@
 //! fan-triangulated as `(a,b,c), (a,c,d), ...` in file order, so every frame of a sequence triangulates
 //! the same way. Every other line (`vt`, `vn`, `g`, `o`, `s`, `usemtl`, comments, ...) is ignored.
 //! Texture coordinates, normals, groups and materials are not kept.
+//!
+//! A UTF-8 byte-order mark at the start is skipped (line numbers stay those of the file). A file whose
+//! last line is a `v` or `f` line without its newline is refused as truncated: a number cut short
+//! (`3.14` written as `3.1`) would otherwise parse as a valid, wrong one.
 
 use std::io::Write;
 
@@ -21,8 +25,9 @@ fn line_error(origin: &str, line: usize, reason: String) -> ReadError {
 /// Errors name the line of the first problem: a vertex with fewer than three numbers or a non-numeric,
 /// NaN or infinite coordinate; a face with fewer than three vertices, a non-integer index, index 0, or an
 /// index outside the vertices the file defines. A file without any vertex is an error (it is usually
-/// an empty or half-written file).
+/// an empty or half-written file), and so is one that ends inside a `v` or `f` line.
 pub fn parse_obj(bytes: &[u8], origin: &str) -> Result<MeshData, ReadError> {
+    let bytes = bytes.strip_prefix(b"\xEF\xBB\xBF").unwrap_or(bytes);
     // A rough guess from the file size keeps reallocations rare without trusting any count in the file.
     let mut positions: Vec<Vec3> = Vec::with_capacity(bytes.len() / 64);
     let mut faces: Vec<[u32; 3]> = Vec::with_capacity(bytes.len() / 32);
@@ -82,6 +87,15 @@ pub fn parse_obj(bytes: &[u8], origin: &str) -> Result<MeshData, ReadError> {
         }
         c.next_line();
     }
+    if let Some(line) = unterminated_data_line(bytes) {
+        return Err(line_error(
+            origin,
+            line,
+            "the file ends inside this line (no newline after it): it is truncated or still being written, \
+             and its last number may be cut short"
+                .into(),
+        ));
+    }
     if positions.is_empty() {
         return Err(ReadError::Content {
             origin: origin.to_string(),
@@ -98,6 +112,17 @@ pub fn parse_obj(bytes: &[u8], origin: &str) -> Result<MeshData, ReadError> {
         ));
     }
     Ok(MeshData { positions, faces })
+}
+
+/// The 1-based number of the last line if it is a `v` or `f` line without a newline after it.
+fn unterminated_data_line(bytes: &[u8]) -> Option<usize> {
+    if bytes.is_empty() || bytes.ends_with(b"\n") {
+        return None;
+    }
+    let start = bytes.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
+    let mut c = Cursor::new(&bytes[start..], 1);
+    let keyword = c.token();
+    (keyword == b"v" || keyword == b"f").then(|| bytes.iter().filter(|&&b| b == b'\n').count() + 1)
 }
 
 /// Resolves one `f` token (`v`, `v/vt`, `v//vn`, `v/vt/vn`) to a 0-based vertex index.
@@ -203,7 +228,20 @@ mod tests {
         assert!(err(&format!("{v3}f 1 2 3/a\n")).to_string().contains("not of the form"));
         assert!(err(&format!("{v3}f 1 2 99999999999\n")).to_string().contains("too large"));
         assert!(matches!(err(""), ReadError::Content { .. }));
+        // Cut inside the last z coordinate: refused, naming the line.
+        assert_eq!(line_of(&err("v 0 0 0\nv 1 0 0\nv 0 1 3.1")), 3);
+        assert!(err("v 0 0 0\nv 1 0 0\nv 0 1 3.1").to_string().contains("truncated"));
+        assert_eq!(line_of(&err(&format!("{v3}f 1 2 3"))), 4);
+        // A last comment or blank without newline is fine.
+        assert!(parse_obj(format!("{v3}f 1 2 3\n# end").as_bytes(), "t.obj").is_ok());
         assert!(matches!(err("# nothing\nvt 0 0\n"), ReadError::Content { .. }));
+    }
+
+    #[test]
+    fn a_byte_order_mark_is_skipped_and_lines_keep_their_numbers() {
+        let m = parse_obj(b"\xEF\xBB\xBFv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n", "t.obj").unwrap();
+        assert_eq!(m.positions.len(), 3);
+        assert_eq!(line_of(&err("\u{feff}v 0 0 0\nv 1 0 0\nv 0 x 0\n")), 3);
     }
 
     #[test]

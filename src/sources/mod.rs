@@ -73,6 +73,15 @@ pub enum SourceError {
         /// Where the file was moved, if the move succeeded.
         moved_to: Option<String>,
     },
+    /// A watched file not taken at shutdown (still being written, or behind a missing number); it is
+    /// left in place and has no stream position.
+    #[error("{path}: {reason}")]
+    Incomplete {
+        /// The file.
+        path: String,
+        /// Why it was not taken.
+        reason: String,
+    },
     /// The source itself cannot start or go on (directory missing, watcher failed).
     #[error("{path}: {reason}")]
     Source {
@@ -95,7 +104,7 @@ impl SourceError {
     pub fn index(&self) -> Option<u64> {
         match self {
             SourceError::Read { index, .. } | SourceError::Rejected { index, .. } => Some(*index),
-            SourceError::Late { .. } | SourceError::Source { .. } => None,
+            SourceError::Late { .. } | SourceError::Incomplete { .. } | SourceError::Source { .. } => None,
         }
     }
 }

@@ -5,7 +5,9 @@
 //! files: positions in number order (a file that fails to read keeps its position and yields
 //! [`SourceItem::Error`]), times `(number - first) / input.fps` (PC2: from the header), holes in the
 //! numbering yield [`SourceItem::Gap`] before the next frame. Files in a `rejected/` subdirectory (left by
-//! `watch`) keep their positions too. It does not check topology or resample.
+//! `watch`) keep their positions too, unless a file of the same number is back in the directory itself.
+//! Only regular files (or symlinks to them) are read: anything else is an error naming it, never a
+//! blocked or endless read. It does not check topology or resample.
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -53,13 +55,13 @@ impl ReplaySource {
             // A directory that `watch` followed keeps its rejected files in `rejected/`; they keep their
             // stream positions (and fail again), so that a replay numbers frames as the watch did.
             let rejected = path.join(super::watch::REJECTED_DIR);
-            if rejected.is_dir() {
-                let late = |p: &Path| {
-                    let mut note = p.as_os_str().to_owned();
-                    note.push(".error.txt");
-                    std::fs::read_to_string(note).is_ok_and(|t| t.starts_with(super::watch::LATE_PREFIX))
-                };
-                files.extend(list_frame_files(&rejected)?.into_iter().filter(|(_, p)| !late(p)));
+            // Not through a symlink; a file in the directory itself wins over a rejected one of its number.
+            if std::fs::symlink_metadata(&rejected).is_ok_and(|m| m.is_dir()) {
+                let late =
+                    |p: &Path| super::watch::read_note(p).is_some_and(|t| t.starts_with(super::watch::LATE_PREFIX));
+                let present: std::collections::BTreeSet<u64> = files.iter().map(|(n, _)| *n).collect();
+                files
+                    .extend(list_frame_files(&rejected)?.into_iter().filter(|(n, p)| !present.contains(n) && !late(p)));
                 crate::io::sequence::sort_checked(&mut files)?;
             }
             if files.is_empty() {

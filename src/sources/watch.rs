@@ -1,18 +1,41 @@
 //! Following a directory that another program fills with frame files (`strainmatch watch DIR`).
 //!
-//! A file is taken when it is complete: a close-after-write or a rename-into-the-directory event from
-//! `notify`, or, where the file system gives no such events, its size unchanged for `watch.settle`
-//! seconds. Files already present at start are processed first, in number order. Frames are yielded in
-//! number order: a file whose predecessors are missing is held until they arrive or `watch.gap_timeout`
-//! passes, then a [`SourceItem::Gap`] is yielded and the stream goes on. A file that fails to parse is
-//! retried `watch.retries` times (waiting `settle` between attempts), then moved to `DIR/rejected/` with
-//! `NAME.error.txt` giving the reason, and yields [`SourceItem::Error`].
+//! **Completeness rule.** A file is taken when it is complete:
+//! - where the platform reports close-after-write (Linux inotify), a file seen being written is complete
+//!   at its close-after-write event, or when it is renamed into the directory, and never before, however
+//!   long the writer pauses;
+//! - a file that no close event will come for (present at start, created by a hard link or a symlink,
+//!   or every file where the platform sends no such events, or after the event queue overflowed) falls
+//!   back to its size: complete once unchanged for an interval that starts at `watch.settle` seconds and
+//!   doubles each time the size changed since the last look (up to 64 times `settle`);
+//! - a change of metadata only (chmod, utime: `shutil.copy` sets both after the close) does not make a
+//!   complete file incomplete again; a new write does;
+//! - on shutdown (SIGTERM, SIGINT) every complete file that is in order is still yielded, then every file
+//!   left (still being written, or waiting behind a missing number) is reported by name as a
+//!   [`SourceError::Incomplete`] and left in place for the next run.
+//!
+//! Files already present at start are processed first, in number order. Frames are yielded in number
+//! order: a file whose predecessors are missing is held until they arrive or `watch.gap_timeout` passes,
+//! then a [`SourceItem::Gap`] is yielded and the stream goes on. A file that fails to parse is retried
+//! `watch.retries` times (waiting `settle` between attempts), then quarantined in `DIR/rejected/` with
+//! `NAME.error.txt` giving the reason, and yields [`SourceItem::Error`]. Symlinked frame files are read
+//! like regular ones (as [`super::replay::ReplaySource`] does); anything that is not a regular file once
+//! resolved (a FIFO, a device) fails to read with an error naming it.
+//!
+//! **Quarantine.** Nothing is followed through a symlink and nothing is overwritten: `rejected/` is
+//! opened with `O_NOFOLLOW | O_DIRECTORY` (a symlink or a non-directory there is refused, the file stays
+//! where it is and the error says it could not be moved), the file is hard-linked into it with `linkat`
+//! (which never replaces an entry) and then unlinked, and the note is created with
+//! `O_CREAT | O_EXCL | O_NOFOLLOW` relative to the opened directory. When a name is taken, `NAME.1`,
+//! `NAME.2`, ... are used (those carry no frame number, so they keep no stream position).
 //!
 //! Numbering equals [`super::replay::ReplaySource`]'s on the same files: the stream position counts files
 //! in number order (rejected ones included), the time is `(number - first) / input.fps`. To keep positions
 //! stable across a restart, the files in `rejected/` are counted again at start (a file rejected for
-//! arriving late is not: it never had a position). Timeouts use the injected [`Clock`]; the watcher never
-//! deletes or rewrites frame files. It does not check topology or resample.
+//! arriving late is not: it never had a position); a file in the directory itself with the same number
+//! as a rejected one replaces it (the new file is read, the stale reason is not reported). Timeouts use
+//! the injected [`Clock`]; the watcher never deletes or rewrites frame files. It does not check topology
+//! or resample.
 
 use std::collections::{BTreeMap, BTreeSet, VecDeque};
 use std::path::{Path, PathBuf};
@@ -34,11 +57,16 @@ pub const REJECTED_DIR: &str = "rejected";
 pub(crate) const LATE_PREFIX: &str = "late:";
 /// Bound of the notify event queue; when it overflows the directory is listed again instead.
 const EVENT_QUEUE: usize = 4096;
+/// The settle interval doubles up to this many times `watch.settle` while a file keeps growing.
+const MAX_SETTLE_FACTOR: f64 = 64.0;
+/// Most `NAME.N` names tried in `rejected/` before giving up on moving a file.
+const MAX_QUARANTINE_NAMES: u32 = 1000;
 
 #[derive(Debug)]
 enum State {
-    /// Being written (or not yet known to be complete).
-    Growing { size: Option<u64>, stable_since: f64 },
+    /// Being written (or not yet known to be complete). With `awaits_close`, only a close-after-write
+    /// or a rename completes it; otherwise its size must stay unchanged for `interval` seconds.
+    Growing { size: Option<u64>, stable_since: f64, interval: f64, awaits_close: bool },
     /// Complete; may be parsed from `not_before` on.
     Complete { not_before: f64 },
     /// Already in `rejected/` (found at start): yields its stored reason.
@@ -78,6 +106,23 @@ pub struct WatchSource {
     first_arrival: Option<f64>,
     last_listing: f64,
     poll: f64,
+    /// Whether the platform reports close-after-write (then a file seen written waits for its close).
+    closes_reported: bool,
+    /// Whether the files left at shutdown have been reported.
+    reported_left: bool,
+}
+
+/// What a file-system event says about a file.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Change {
+    /// Created (or seen by listing): nothing known about its writer.
+    Created,
+    /// Its data changed.
+    Written,
+    /// Closed after writing, or renamed into the directory: complete.
+    Closed,
+    /// Anything else (metadata, unknown): only makes an unknown file known.
+    Other,
 }
 
 impl std::fmt::Debug for WatchSource {
@@ -136,7 +181,10 @@ impl WatchSource {
             }
         };
         let now = clock.now();
+        let closes_reported = watcher.is_some() && cfg!(any(target_os = "linux", target_os = "android"));
         let mut source = WatchSource {
+            closes_reported,
+            reported_left: false,
             dir: dir.to_path_buf(),
             fps: input.fps,
             settings: settings.clone(),
@@ -170,15 +218,17 @@ impl WatchSource {
         self.dir.join(REJECTED_DIR)
     }
 
-    /// Files rejected by an earlier run keep their positions.
+    /// Files rejected by an earlier run keep their positions (a `rejected` that is a symlink is not read).
     fn list_rejected(&mut self) {
-        let Ok(entries) = std::fs::read_dir(self.rejected_dir()) else { return };
+        let dir = self.rejected_dir();
+        if !std::fs::symlink_metadata(&dir).is_ok_and(|m| m.is_dir()) {
+            return;
+        }
+        let Ok(entries) = std::fs::read_dir(dir) else { return };
         for entry in entries.flatten() {
             let path = entry.path();
             let Some(n) = frame_number(&path) else { continue };
-            let mut note = path.clone().into_os_string();
-            note.push(".error.txt");
-            let reason = std::fs::read_to_string(&note).unwrap_or_else(|_| "rejected by an earlier run".into());
+            let reason = read_note(&path).unwrap_or_else(|| "rejected by an earlier run".into());
             if reason.starts_with(LATE_PREFIX) {
                 continue;
             }
@@ -193,53 +243,71 @@ impl WatchSource {
         let now = self.clock.now();
         for entry in entries.flatten() {
             let path = entry.path();
-            if !entry.file_type().is_ok_and(|t| t.is_file()) {
+            // Symlinked frames count as replay counts them; what they point to is checked on reading.
+            if !entry.file_type().is_ok_and(|t| t.is_file() || t.is_symlink()) {
                 continue;
             }
             let Some(n) = frame_number(&path) else { continue };
-            if self.pending.contains_key(&n)
+            let stale = self.pending.get(&n).is_some_and(|p| matches!(p.state, State::Rejected { .. }));
+            if (self.pending.contains_key(&n) && !stale)
                 || self.expect.is_some_and(|e| n < e && !self.reported_missing.contains(&n))
             {
                 continue;
             }
             let settled = at_start
-                && entry
-                    .metadata()
+                && std::fs::metadata(&path)
                     .ok()
                     .and_then(|m| m.modified().ok())
                     .and_then(|t| t.elapsed().ok())
                     .is_some_and(|age| age.as_secs_f64() >= self.settings.settle);
-            let state = if settled {
-                State::Complete { not_before: now }
-            } else {
-                State::Growing { size: None, stable_since: now }
-            };
+            let state = if settled { State::Complete { not_before: now } } else { self.growing(now, false) };
+            if stale {
+                tracing::info!("watch: {} replaces the file of the same number in rejected/", path.display());
+            }
             self.note_arrival(now);
             self.pending.insert(n, Pending { path, state, attempts: 0 });
         }
         self.last_listing = now;
     }
 
+    fn growing(&self, now: f64, written: bool) -> State {
+        State::Growing {
+            size: None,
+            stable_since: now,
+            interval: self.settings.settle,
+            awaits_close: written && self.closes_reported,
+        }
+    }
+
     fn note_arrival(&mut self, now: f64) {
         self.first_arrival.get_or_insert(now);
     }
 
-    /// Records what a file-system event says about `path`: `complete` for close-after-write and
-    /// rename-in, otherwise (created, written) it is growing.
-    fn touch(&mut self, path: &Path, complete: bool) {
+    /// Records what a file-system event says about `path` (see the completeness rule in the module doc).
+    fn touch(&mut self, path: &Path, change: Change) {
         if path.parent() != Some(self.dir.as_path()) {
             return;
         }
         let Some(n) = frame_number(path) else { return };
         let now = self.clock.now();
-        let state = if complete {
-            State::Complete { not_before: now }
-        } else {
-            State::Growing { size: None, stable_since: now }
+        let initial = match change {
+            Change::Closed => State::Complete { not_before: now },
+            Change::Written => self.growing(now, true),
+            Change::Created | Change::Other => self.growing(now, false),
         };
-        match self.pending.get_mut(&n) {
+        match self.pending.get(&n) {
+            Some(p) if matches!(p.state, State::Rejected { .. }) => {
+                // A stale file of an earlier run in rejected/ must not hide a new one.
+                tracing::info!("watch: {} replaces the file of the same number in rejected/", path.display());
+                self.pending.insert(n, Pending { path: path.to_path_buf(), state: initial, attempts: 0 });
+            }
             Some(p) if p.path == path => {
-                if !matches!(p.state, State::Rejected { .. }) {
+                let state = match (change, &p.state) {
+                    // A close completes; a new write or a re-creation makes it incomplete again.
+                    (Change::Closed, State::Complete { .. }) | (Change::Other, _) => return,
+                    _ => initial,
+                };
+                if let Some(p) = self.pending.get_mut(&n) {
                     p.state = state;
                 }
             }
@@ -250,7 +318,7 @@ impl WatchSource {
             ),
             None => {
                 self.note_arrival(now);
-                self.pending.insert(n, Pending { path: path.to_path_buf(), state, attempts: 0 });
+                self.pending.insert(n, Pending { path: path.to_path_buf(), state: initial, attempts: 0 });
             }
         }
     }
@@ -276,20 +344,16 @@ impl WatchSource {
             };
             relist |= event.need_rescan();
             match event.kind {
-                EventKind::Access(AccessKind::Close(AccessMode::Write)) => {
+                EventKind::Access(AccessKind::Close(AccessMode::Write))
+                | EventKind::Modify(ModifyKind::Name(RenameMode::To)) => {
                     for p in &event.paths {
-                        self.touch(p, true);
-                    }
-                }
-                EventKind::Modify(ModifyKind::Name(RenameMode::To)) => {
-                    for p in &event.paths {
-                        self.touch(p, true);
+                        self.touch(p, Change::Closed);
                     }
                 }
                 EventKind::Modify(ModifyKind::Name(RenameMode::Both)) => {
                     if let [from, to, ..] = event.paths.as_slice() {
                         self.forget(from);
-                        self.touch(to, true);
+                        self.touch(to, Change::Closed);
                     }
                 }
                 EventKind::Modify(ModifyKind::Name(RenameMode::From)) | EventKind::Remove(_) => {
@@ -297,10 +361,22 @@ impl WatchSource {
                         self.forget(p);
                     }
                 }
-                EventKind::Create(_) | EventKind::Modify(_) | EventKind::Any | EventKind::Other => {
+                EventKind::Create(_) | EventKind::Modify(ModifyKind::Data(_)) => {
+                    let change =
+                        if matches!(event.kind, EventKind::Create(_)) { Change::Created } else { Change::Written };
                     for p in &event.paths {
-                        if p.is_file() {
-                            self.touch(p, false);
+                        if p.is_dir() {
+                            self.forget(p);
+                        } else {
+                            self.touch(p, change);
+                        }
+                    }
+                }
+                // Metadata (chmod, utime) and anything unknown: a complete file stays complete.
+                EventKind::Modify(_) | EventKind::Any | EventKind::Other => {
+                    for p in &event.paths {
+                        if std::fs::symlink_metadata(p).is_ok() && !p.is_dir() {
+                            self.touch(p, Change::Other);
                         } else {
                             self.forget(p);
                         }
@@ -309,26 +385,38 @@ impl WatchSource {
                 EventKind::Access(_) => {}
             }
         }
+        if relist {
+            // Close events may have been lost with the overflow: fall back to sizes for every open file.
+            for p in self.pending.values_mut() {
+                if let State::Growing { awaits_close, .. } = &mut p.state {
+                    *awaits_close = false;
+                }
+            }
+        }
         let now = self.clock.now();
         if relist || (self._watcher.is_none() && now - self.last_listing >= self.settings.settle.max(self.poll)) {
             self.list_directory(false);
         }
     }
 
-    /// The size-stability fallback: a growing file whose size did not change for `settle` is complete.
+    /// The size-stability fallback: a growing file that awaits no close event and whose size did not
+    /// change for its interval is complete; each change seen doubles the interval.
     fn check_sizes(&mut self) {
         let now = self.clock.now();
-        let settle = self.settings.settle;
+        let max_interval = self.settings.settle * MAX_SETTLE_FACTOR;
         let mut vanished = Vec::new();
         for (&n, p) in self.pending.iter_mut() {
-            if let State::Growing { size, stable_since } = &mut p.state {
+            if let State::Growing { size, stable_since, interval, awaits_close: false } = &mut p.state {
                 match std::fs::metadata(&p.path) {
                     Ok(m) if *size == Some(m.len()) => {
-                        if now - *stable_since >= settle {
+                        if now - *stable_since >= *interval {
                             p.state = State::Complete { not_before: now };
                         }
                     }
                     Ok(m) => {
+                        if size.is_some() {
+                            *interval = (*interval * 2.0).min(max_interval);
+                        }
                         *size = Some(m.len());
                         *stable_since = now;
                     }
@@ -353,22 +441,38 @@ impl WatchSource {
         index
     }
 
-    /// Moves `path` to `rejected/` with `NAME.error.txt` holding `reason`; returns the new path.
+    /// Quarantines `path` in `rejected/` with a note holding `reason` (see the module doc); returns the
+    /// new path, or `None` (with a warning) if it could not be moved safely.
     fn reject(&self, path: &Path, reason: &str) -> Option<String> {
-        let dir = self.rejected_dir();
-        let name = path.file_name()?;
-        let target = dir.join(name);
-        let mut note = target.clone().into_os_string();
-        note.push(".error.txt");
-        let result = std::fs::create_dir_all(&dir)
-            .and_then(|()| std::fs::write(&note, format!("{reason}\n")))
-            .and_then(|()| std::fs::rename(path, &target));
-        match result {
-            Ok(()) => Some(target.display().to_string()),
+        match quarantine(&self.rejected_dir(), path, reason) {
+            Ok(target) => Some(target.display().to_string()),
             Err(e) => {
-                tracing::warn!("watch: cannot move {} to {}: {e}", path.display(), dir.display());
+                tracing::warn!("watch: cannot move {} to {}: {e}", path.display(), self.rejected_dir().display());
                 None
             }
+        }
+    }
+
+    /// At shutdown, after everything complete and in order was yielded: the files left, by name.
+    fn report_left(&mut self) {
+        let expect = self.expect;
+        for (&n, p) in &self.pending {
+            let reason = match &p.state {
+                State::Rejected { .. } => continue,
+                State::Growing { awaits_close: true, .. } => {
+                    "still open for writing at shutdown (no close-after-write yet)".to_string()
+                }
+                State::Growing { .. } => "still changing size at shutdown".to_string(),
+                State::Complete { .. } => match expect {
+                    Some(e) if e < n => format!("complete, but waiting for missing frame number {e} at shutdown"),
+                    Some(_) => "complete, but not read before shutdown".to_string(),
+                    None => "complete, but waiting watch.gap_timeout for lower frame numbers at shutdown".to_string(),
+                },
+            };
+            self.ready.push_back(SourceItem::Error(SourceError::Incomplete {
+                path: p.path.display().to_string(),
+                reason: format!("{reason}; not taken, left in place for the next run"),
+            }));
         }
     }
 
@@ -380,7 +484,12 @@ impl WatchSource {
             let below: Vec<u64> = self.pending.range(..expect).map(|(&n, _)| n).collect();
             for n in below {
                 if !self.reported_missing.contains(&n) {
-                    self.pending.remove(&n);
+                    if let Some(p) = self.pending.remove(&n) {
+                        tracing::warn!(
+                            "watch: {} carries frame number {n}, which this stream has already passed; ignored",
+                            p.path.display()
+                        );
+                    }
                     continue;
                 }
                 if !self.pending.get(&n).is_some_and(|p| matches!(p.state, State::Complete { .. })) {
@@ -459,7 +568,12 @@ impl WatchSource {
                         p.attempts += 1;
                         if p.attempts < self.settings.retries.max(1) {
                             tracing::debug!("watch: attempt {} failed: {error}", p.attempts);
-                            p.state = State::Growing { size: None, stable_since: now };
+                            p.state = State::Growing {
+                                size: None,
+                                stable_since: now,
+                                interval: self.settings.settle,
+                                awaits_close: false,
+                            };
                             return false;
                         }
                         let attempts = p.attempts;
@@ -494,10 +608,121 @@ impl FrameSource for WatchSource {
                 continue;
             }
             if stopping {
-                // Nothing more is complete and in order.
-                return self.ready.pop_front();
+                // Nothing more is complete and in order: name what is left, once.
+                if !self.reported_left {
+                    self.reported_left = true;
+                    self.report_left();
+                    continue;
+                }
+                return None;
             }
             self.clock.sleep(self.poll);
         }
     }
+}
+
+/// The note of a rejected file (`NAME.error.txt`), read only if it is a regular file.
+pub(crate) fn read_note(path: &Path) -> Option<String> {
+    let mut note = path.as_os_str().to_owned();
+    note.push(".error.txt");
+    let note = PathBuf::from(note);
+    if !std::fs::symlink_metadata(&note).is_ok_and(|m| m.is_file()) {
+        return None;
+    }
+    let bytes = crate::io::read_regular_file(&note).ok()?;
+    Some(String::from_utf8_lossy(&bytes).trim().to_string())
+}
+
+/// Moves `path` into `rejected` (created if missing) under its own name or the first free `NAME.N`,
+/// with `NAME.error.txt` holding `reason`; never follows a symlink, never replaces an entry.
+#[cfg(unix)]
+fn quarantine(rejected: &Path, path: &Path, reason: &str) -> std::io::Result<PathBuf> {
+    use std::ffi::CString;
+    use std::io::Write;
+    use std::os::fd::{AsRawFd, FromRawFd, OwnedFd};
+    use std::os::unix::ffi::OsStrExt;
+
+    let cstr = |p: &[u8]| CString::new(p).map_err(|_| std::io::Error::other("a path with a NUL byte"));
+    match std::fs::create_dir(rejected) {
+        Err(e) if e.kind() != std::io::ErrorKind::AlreadyExists => return Err(e),
+        _ => {}
+    }
+    let dir_c = cstr(rejected.as_os_str().as_bytes())?;
+    // SAFETY: a valid NUL-terminated path; the descriptor is owned below.
+    let fd =
+        unsafe { libc::open(dir_c.as_ptr(), libc::O_RDONLY | libc::O_DIRECTORY | libc::O_NOFOLLOW | libc::O_CLOEXEC) };
+    if fd < 0 {
+        let e = std::io::Error::last_os_error();
+        return Err(std::io::Error::new(e.kind(), format!("{e} (rejected/ must be a real directory, not a symlink)")));
+    }
+    // SAFETY: `fd` is a fresh descriptor nobody else owns.
+    let dir = unsafe { OwnedFd::from_raw_fd(fd) };
+    let name = path.file_name().ok_or_else(|| std::io::Error::other("no file name"))?.as_bytes().to_vec();
+    let src = cstr(path.as_os_str().as_bytes())?;
+    for k in 0..MAX_QUARANTINE_NAMES {
+        let mut candidate = name.clone();
+        if k > 0 {
+            candidate.extend_from_slice(format!(".{k}").as_bytes());
+        }
+        let cand_c = cstr(&candidate)?;
+        // linkat (flags 0) links `path` itself, even a symlink, and fails if the name exists.
+        // SAFETY: valid descriptors and NUL-terminated names.
+        if unsafe { libc::linkat(libc::AT_FDCWD, src.as_ptr(), dir.as_raw_fd(), cand_c.as_ptr(), 0) } != 0 {
+            let e = std::io::Error::last_os_error();
+            if e.raw_os_error() == Some(libc::EEXIST) {
+                continue;
+            }
+            return Err(e);
+        }
+        let mut note = candidate.clone();
+        note.extend_from_slice(b".error.txt");
+        let note_c = cstr(&note)?;
+        let flags = libc::O_WRONLY | libc::O_CREAT | libc::O_EXCL | libc::O_NOFOLLOW | libc::O_CLOEXEC;
+        // SAFETY: as above; mode is a plain permission set.
+        let nfd = unsafe { libc::openat(dir.as_raw_fd(), note_c.as_ptr(), flags, 0o644 as libc::c_uint) };
+        if nfd < 0 {
+            let e = std::io::Error::last_os_error();
+            // SAFETY: removes the link made above, by name, relative to the same directory.
+            unsafe { libc::unlinkat(dir.as_raw_fd(), cand_c.as_ptr(), 0) };
+            if e.raw_os_error() == Some(libc::EEXIST) {
+                continue;
+            }
+            return Err(e);
+        }
+        // SAFETY: `nfd` is a fresh descriptor nobody else owns.
+        let mut file = unsafe { std::fs::File::from_raw_fd(nfd) };
+        file.write_all(format!("{reason}\n").as_bytes())?;
+        std::fs::remove_file(path)?;
+        return Ok(rejected.join(std::ffi::OsStr::from_bytes(&candidate)));
+    }
+    Err(std::io::Error::other(format!("{MAX_QUARANTINE_NAMES} names taken")))
+}
+
+/// Non-Unix fallback: exclusive creation for the note, and no move over an existing name.
+#[cfg(not(unix))]
+fn quarantine(rejected: &Path, path: &Path, reason: &str) -> std::io::Result<PathBuf> {
+    use std::io::Write;
+    if std::fs::symlink_metadata(rejected).is_ok_and(|m| !m.is_dir()) {
+        return Err(std::io::Error::other("rejected/ is not a directory"));
+    }
+    std::fs::create_dir_all(rejected)?;
+    let name = path.file_name().ok_or_else(|| std::io::Error::other("no file name"))?.to_string_lossy().into_owned();
+    for k in 0..MAX_QUARANTINE_NAMES {
+        let candidate = if k == 0 { name.clone() } else { format!("{name}.{k}") };
+        let target = rejected.join(&candidate);
+        if std::fs::symlink_metadata(&target).is_ok() {
+            continue;
+        }
+        let Ok(mut note) = std::fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(rejected.join(format!("{candidate}.error.txt")))
+        else {
+            continue;
+        };
+        note.write_all(format!("{reason}\n").as_bytes())?;
+        std::fs::rename(path, &target)?;
+        return Ok(target);
+    }
+    Err(std::io::Error::other(format!("{MAX_QUARANTINE_NAMES} names taken")))
 }
