@@ -171,6 +171,31 @@ pub enum BvhError {
         /// The token.
         name: String,
     },
+    /// A `CHANNELS` count above six (a joint has at most three position and three rotation channels).
+    #[error("{origin}:{line}: CHANNELS {count}: a joint has at most 6 channels (X/Y/Z position and rotation)")]
+    ChannelCount {
+        /// File name.
+        origin: String,
+        /// 1-based line.
+        line: usize,
+        /// The count found.
+        count: usize,
+    },
+    /// An `OFFSET` coordinate too large for the skeleton's arithmetic.
+    #[error(
+        "{origin}:{line}: OFFSET {axis} = {value:e} is out of range: |offset| must be at most {MAX_OFFSET:e} \
+         (the units of the file, usually centimetres)"
+    )]
+    OffsetRange {
+        /// File name.
+        origin: String,
+        /// 1-based line.
+        line: usize,
+        /// `x`, `y` or `z`.
+        axis: &'static str,
+        /// The value.
+        value: f64,
+    },
     /// The same channel listed twice for one joint.
     #[error("{origin}:{line}: joint {joint:?} lists channel {name} twice")]
     DuplicateChannel {
@@ -425,7 +450,7 @@ fn parse_joint(tokens: &mut Tokens<'_>, joints: &mut Vec<Joint>) -> Result<(), B
             tokens.expect("Site")?;
             tokens.expect("{")?;
             tokens.expect("OFFSET")?;
-            let end = [tokens.number("End Site x")?, tokens.number("End Site y")?, tokens.number("End Site z")?];
+            let end = offset(tokens)?;
             tokens.expect("}")?;
             if joints[index].end_site.is_some() {
                 return Err(BvhError::DuplicateEndSite {
@@ -442,6 +467,23 @@ fn parse_joint(tokens: &mut Tokens<'_>, joints: &mut Vec<Joint>) -> Result<(), B
     Ok(())
 }
 
+/// The largest `OFFSET` coordinate accepted: far beyond any real skeleton, far below where squared
+/// lengths overflow.
+pub const MAX_OFFSET: f64 = 1e9;
+
+/// Reads the three `OFFSET` numbers, each within [`MAX_OFFSET`].
+fn offset(tokens: &mut Tokens<'_>) -> Result<[f64; 3], BvhError> {
+    let mut out = [0.0; 3];
+    for (slot, axis) in out.iter_mut().zip(["x", "y", "z"]) {
+        let line = tokens.peek().map_or(tokens.last_line, |(_, l)| l);
+        *slot = tokens.number(&format!("OFFSET {axis}"))?;
+        if slot.abs() > MAX_OFFSET {
+            return Err(BvhError::OffsetRange { origin: tokens.origin.to_string(), line, axis, value: *slot });
+        }
+    }
+    Ok(out)
+}
+
 /// Parses a joint's name, `{`, `OFFSET` and optional `CHANNELS`; appends the joint and returns its index.
 fn joint_header(tokens: &mut Tokens<'_>, parent: Option<usize>, joints: &mut Vec<Joint>) -> Result<usize, BvhError> {
     let (name, line) = tokens.next("a joint name")?;
@@ -450,11 +492,14 @@ fn joint_header(tokens: &mut Tokens<'_>, parent: Option<usize>, joints: &mut Vec
     }
     tokens.expect("{")?;
     tokens.expect("OFFSET")?;
-    let offset = [tokens.number("OFFSET x")?, tokens.number("OFFSET y")?, tokens.number("OFFSET z")?];
+    let offset = offset(tokens)?;
     let mut channels = Vec::new();
     if tokens.peek().is_some_and(|(t, _)| t.eq_ignore_ascii_case("CHANNELS")) {
         tokens.next("CHANNELS")?;
-        let (count, _) = tokens.count("number of channels")?;
+        let (count, line) = tokens.count("number of channels")?;
+        if count > 6 {
+            return Err(BvhError::ChannelCount { origin: tokens.origin.to_string(), line, count });
+        }
         for _ in 0..count {
             let (token, line) = tokens.next("a channel name")?;
             let channel = Channel::parse(token).ok_or_else(|| BvhError::UnknownChannel {
