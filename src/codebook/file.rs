@@ -1,6 +1,7 @@
 //! The codebook file: versioned JSON (`"format": "strainmatch-codebook", "version": 1`) holding the GED
 //! settings, prototypes, PCA, centres, D and D̄, and the reference label sequences. Loading checks the
-//! format and version before anything else, then every size, and names the first inconsistency.
+//! format and version before anything else, then every size, then every number and setting (finite,
+//! within range, at least one reference), and names the first inconsistency.
 //!
 //! This file owns the on-disk form only; floats round-trip exactly (serde_json `float_roundtrip`).
 
@@ -92,6 +93,92 @@ fn validate(f: &CodebookFile) -> Result<(), String> {
     Ok(())
 }
 
+/// Largest magnitude of any number in the embedding space a library carries (PCA mean, centres,
+/// embeddings, distances): GED distances are small counts or ratios, so anything near this is a
+/// damaged or hostile file, and squared distances of such numbers would overflow to infinity.
+pub const MAX_VALUE: f64 = 1e12;
+/// Most nodes a prototype graph may have (key-frame graphs have one node per segment alive at a frame).
+pub const MAX_PROTOTYPE_NODES: usize = 10_000;
+/// Largest `ged.exact_max_nodes` a library may carry (the exact search is exponential in it).
+pub const MAX_EXACT_NODES: usize = 16;
+
+/// Checks every number and setting the library carries (sizes are [`validate`]'s): settings within the
+/// ranges the configuration accepts, every float finite and within [`MAX_VALUE`], the PCA basis of unit
+/// rows, at least one reference, prototypes of bounded size. Names the first offending entry.
+fn validate_values(f: &CodebookFile) -> Result<(), String> {
+    let g = &f.ged;
+    if !["exact", "bipartite", "auto"].contains(&g.method.as_str()) {
+        return Err(format!("ged.method {:?} is not exact, bipartite or auto", g.method));
+    }
+    if g.exact_max_nodes > MAX_EXACT_NODES {
+        return Err(format!("ged.exact_max_nodes = {} is above {MAX_EXACT_NODES}", g.exact_max_nodes));
+    }
+    if !(g.relabel_cost.is_finite() && (0.0..=MAX_VALUE).contains(&g.relabel_cost)) {
+        return Err(format!("ged.relabel_cost = {} is not a finite number >= 0", g.relabel_cost));
+    }
+    let c = &f.settings;
+    if !(c.pca_variance > 0.0 && c.pca_variance <= 1.0) {
+        return Err(format!("settings.pca_variance = {} is not in (0, 1]", c.pca_variance));
+    }
+    if c.k == 0 || c.restarts == 0 {
+        return Err(format!("settings.k = {} and settings.restarts = {} must be >= 1", c.k, c.restarts));
+    }
+    if !["library", "pairwise"].contains(&c.mode.as_str()) {
+        return Err(format!("settings.mode {:?} is not library or pairwise", c.mode));
+    }
+    if f.references.is_empty() {
+        return Err("no references: a library needs at least one reference sequence to match against".into());
+    }
+    if let Some((i, p)) = f.prototypes.iter().enumerate().find(|(_, p)| p.node_count() > MAX_PROTOTYPE_NODES) {
+        return Err(format!("prototypes[{i}] has {} nodes, more than {MAX_PROTOTYPE_NODES}", p.node_count()));
+    }
+    let check = |what: String, x: f64, nonnegative: bool| -> Result<(), String> {
+        if !x.is_finite() || x.abs() > MAX_VALUE || (nonnegative && x < 0.0) {
+            let range = if nonnegative { "0" } else { "-1e12" };
+            Err(format!("{what} = {x} is out of range (finite, in [{range}, 1e12])"))
+        } else {
+            Ok(())
+        }
+    };
+    let rows = |name: &str, rows: &[Vec<f64>], nonnegative: bool| -> Result<(), String> {
+        for (i, row) in rows.iter().enumerate() {
+            for (j, &x) in row.iter().enumerate() {
+                check(format!("{name}[{i}][{j}]"), x, nonnegative)?;
+            }
+        }
+        Ok(())
+    };
+    for (j, &x) in f.pca.mean.iter().enumerate() {
+        check(format!("pca.mean[{j}]"), x, false)?;
+    }
+    for (i, row) in f.pca.basis.iter().enumerate() {
+        let norm: f64 = row.iter().map(|x| x * x).sum::<f64>().sqrt();
+        if !((norm - 1.0).abs() <= 1e-6) {
+            return Err(format!("pca.basis[{i}] has length {norm}; the principal axes are unit vectors"));
+        }
+    }
+    for (i, &x) in f.pca.explained_variance.iter().enumerate() {
+        check(format!("pca.explained_variance[{i}]"), x, true)?;
+    }
+    check("pca.total_variance".into(), f.pca.total_variance, true)?;
+    rows("centres", &f.centres, false)?;
+    rows("d", &f.d, true)?;
+    check("d_bar".into(), f.d_bar, true)?;
+    for s in &f.references {
+        for (i, &t) in s.times.iter().enumerate() {
+            check(format!("reference {:?} times[{i}]", s.name), t, false)?;
+        }
+        rows(&format!("reference {:?} embeddings", s.name), &s.embeddings, false)?;
+    }
+    if f.training.distinct_graphs > f.training.graphs {
+        return Err(format!(
+            "training counts {} distinct graphs among {}",
+            f.training.distinct_graphs, f.training.graphs
+        ));
+    }
+    Ok(())
+}
+
 impl Codebook {
     /// The codebook as JSON text (the file format).
     pub fn to_json_string(&self) -> String {
@@ -134,7 +221,9 @@ impl Codebook {
             }
         }
         let f: CodebookFile = serde_json::from_str(text).map_err(json)?;
-        validate(&f).map_err(|what| CodebookError::Inconsistent { origin: origin.into(), what })?;
+        validate(&f)
+            .and_then(|()| validate_values(&f))
+            .map_err(|what| CodebookError::Inconsistent { origin: origin.into(), what })?;
         let engine = Engine::new(&f.ged, &f.prototypes)?;
         Ok(Codebook {
             ged: f.ged,

@@ -8,6 +8,10 @@
 //! undecided nodes on either side (each can be preserved at most once). The search starts from the
 //! bipartite path refined by swap search, so it only has to prove optimality or find a better path.
 //!
+//! The search can be given a work bound (a number of search nodes expanded): when it runs out, the best
+//! path found so far is returned (never worse than the refined bipartite start, so an upper bound) and
+//! flagged as not proven optimal. Counting nodes rather than time keeps results deterministic.
+//!
 //! This file owns the search only; the cost of the final path is recomputed by [`super::path_cost`].
 
 use super::{Compact, CostModel, EditPath, bipartite::bipartite_path, path_cost, refine::swap_search};
@@ -48,6 +52,10 @@ struct Search<'g> {
     b_decided: usize,
     best: f64,
     best_map: Vec<Option<usize>>,
+    /// Search nodes that may still be expanded.
+    budget: u64,
+    /// Whether the budget ran out (the result is then not proven optimal).
+    exhausted: bool,
 }
 
 impl Search<'_> {
@@ -84,6 +92,11 @@ impl Search<'_> {
     }
 
     fn dfs(&mut self, depth: usize, g: f64) {
+        if self.budget == 0 {
+            self.exhausted = true;
+            return;
+        }
+        self.budget -= 1;
         if depth == self.order.len() {
             let free = self.used.iter().filter(|u| !**u).count();
             let total = g + free as f64 + (self.b.edges - self.b_decided) as f64;
@@ -151,6 +164,12 @@ fn search_order(a: &Compact) -> Vec<usize> {
 }
 
 pub(crate) fn exact_path(a: &Compact, b: &Compact, cost: &CostModel) -> EditPath {
+    exact_path_bounded(a, b, cost, u64::MAX).0
+}
+
+/// [`exact_path`] expanding at most `budget` search nodes; the flag says whether the search finished
+/// (the path is optimal) or ran out (the path is the best found, an upper bound).
+pub(crate) fn exact_path_bounded(a: &Compact, b: &Compact, cost: &CostModel, budget: u64) -> (EditPath, bool) {
     let start = swap_search(a, b, cost, bipartite_path(a, b, cost));
     let order = search_order(a);
     let n1 = a.n();
@@ -186,9 +205,41 @@ pub(crate) fn exact_path(a: &Compact, b: &Compact, cost: &CostModel) -> EditPath
         b_decided: 0,
         best: start.cost,
         best_map: start.mapping.clone(),
+        budget,
+        exhausted: false,
     };
     s.dfs(0, 0.0);
+    let finished = !s.exhausted;
     let mapping = s.best_map;
     let cost = path_cost(a, b, &mapping, cost);
-    EditPath { mapping, cost }
+    (EditPath { mapping, cost }, finished)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::graph::{KeyFrameGraph, NodeKind};
+
+    fn ring(n: u32, chord: u32) -> Compact {
+        let kinds: Vec<NodeKind> =
+            (0..n).map(|i| if i % 3 == 0 { NodeKind::Rigid } else { NodeKind::Deformed }).collect();
+        let mut edges: Vec<[u32; 2]> = (0..n).map(|i| [i, (i + 1) % n]).collect();
+        edges.extend((0..n).step_by(2).map(|i| [i, (i + chord) % n]));
+        edges.retain(|e| e[0] != e[1]);
+        Compact::new(&KeyFrameGraph::from_kinds(&kinds, &edges))
+    }
+
+    #[test]
+    fn a_bounded_search_stops_with_an_upper_bound_and_says_so() {
+        let cost = CostModel { relabel_cost: 1.0 };
+        let (a, b) = (ring(14, 3), ring(14, 5));
+        let start = swap_search(&a, &b, &cost, bipartite_path(&a, &b, &cost));
+        let (bounded, finished) = exact_path_bounded(&a, &b, &cost, 1_000);
+        assert!(!finished);
+        assert!(bounded.cost <= start.cost + 1e-12);
+        let (small_a, small_b) = (ring(6, 2), ring(6, 3));
+        let (full, finished) = exact_path_bounded(&small_a, &small_b, &cost, 1_000_000);
+        assert!(finished);
+        assert_eq!(full.cost, exact_path(&small_a, &small_b, &cost).cost);
+    }
 }

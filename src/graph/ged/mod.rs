@@ -44,6 +44,13 @@ impl CostModel {
     }
 }
 
+/// Search nodes the exact method may expand for one pair inside [`Ged`], whatever the configuration or
+/// a library file says: beyond it the best path found so far is used (an upper bound, never worse than
+/// the refined bipartite path the search starts from) and the pair counts as not exact. Graphs of up to
+/// `auto`'s default 8 nodes finish far below it; a library edited to `method = "exact"` over large
+/// graphs stays bounded (about 10 ms a pair).
+pub const EXACT_NODE_BUDGET: u64 = 200_000;
+
 /// Which algorithm [`Ged`] uses for a pair.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum GedMethod {
@@ -293,9 +300,12 @@ impl Ged {
     /// Pairs are put in a canonical order (by size, then hash) so that the result is bit-for-bit symmetric.
     pub(crate) fn distance_compact(&self, a: &Compact, ha: u64, b: &Compact, hb: u64) -> (f64, bool) {
         let exact = self.uses_exact(a.n(), b.n());
+        let finished = std::cell::Cell::new(true);
         let one_way = |x: &Compact, y: &Compact| {
             if exact {
-                exact::exact_path(x, y, &self.cost).cost
+                let (path, done) = exact::exact_path_bounded(x, y, &self.cost, EXACT_NODE_BUDGET);
+                finished.set(finished.get() && done);
+                path.cost
             } else {
                 refined_path(x, y, &self.cost, self.refine).cost
             }
@@ -310,7 +320,7 @@ impl Ged {
         } else {
             one_way(a, b).min(one_way(b, a))
         };
-        (self.normalized(raw, a, b), exact)
+        (self.normalized(raw, a, b), exact && finished.get())
     }
 
     fn normalized(&self, raw: f64, a: &Compact, b: &Compact) -> f64 {
