@@ -159,7 +159,6 @@ pub fn parse_ply(bytes: &[u8], origin: &str) -> Result<MeshData, ReadError> {
     let wanted = Wanted { xyz, face_list };
     // Capacity bounded by the file size, never by a count the file claims.
     let body = &bytes[body_start..];
-    check_counts(format, &elements, body.len()).map_err(|(line, reason)| lerr(line, reason))?;
     let mut mesh = MeshData {
         positions: Vec::with_capacity((vertex_count as usize).min(body.len() / 2)),
         faces: Vec::with_capacity(face_el.map_or(0, |f| (elements[f].count as usize).min(body.len() / 4))),
@@ -174,47 +173,6 @@ pub fn parse_ply(bytes: &[u8], origin: &str) -> Result<MeshData, ReadError> {
         return Err(ReadError::Content { origin: origin.to_string(), reason: "no vertices".into() });
     }
     Ok(mesh)
-}
-
-/// Checks every element count of the header against the bytes that follow it, before anything is
-/// allocated or looped over: a binary element takes at least the sum of its scalar and list-count sizes,
-/// an ascii one at least two bytes per value (a digit and a separator). Names the `element` line.
-fn check_counts(format: PlyFormat, elements: &[Element], body_len: usize) -> Result<(), (usize, String)> {
-    let mut need: u128 = 0;
-    for el in elements {
-        if el.properties.is_empty() {
-            if el.count > 0 {
-                return Err((el.line, format!("element declares {} entries but no properties", el.count)));
-            }
-            continue;
-        }
-        let each: u128 = match format {
-            PlyFormat::Ascii => 2 * el.properties.len() as u128,
-            _ => el
-                .properties
-                .iter()
-                .map(|(_, p)| match p {
-                    Property::Scalar(t) => t.size() as u128,
-                    Property::List { count, .. } => count.size() as u128,
-                })
-                .sum(),
-        };
-        need += u128::from(el.count) * each;
-        // The last ascii value needs no separator.
-        let need_here = if format == PlyFormat::Ascii { need.saturating_sub(1) } else { need };
-        if need_here > body_len as u128 {
-            return Err((
-                el.line,
-                format!(
-                    "element {} declares {} entries, at least {need_here} bytes with the elements before it, \
-                     but only {body_len} bytes follow the header (truncated file or wrong count)",
-                    String::from_utf8_lossy(&el.name),
-                    el.count
-                ),
-            ));
-        }
-    }
-    Ok(())
 }
 
 struct Ctx<'a> {
