@@ -118,9 +118,10 @@ fn mutated_bvh_files_never_panic() {
 fn library_and_checkpoint(dir: &Path) -> (Vec<u8>, PathBuf) {
     let src = dir.join("src");
     let ok = |c: &mut Command| assert!(c.stdout(Stdio::null()).stderr(Stdio::null()).status().unwrap().success());
-    ok(Command::new(BIN).args(["synth", "motion", "bend-middle", "-o"]).arg(&src).args([
-        "--frames", "12", "--around", "6", "--rings", "5",
-    ]));
+    ok(Command::new(BIN)
+        .args(["synth", "motion", "bend-middle", "-o"])
+        .arg(&src)
+        .args(["--frames", "12", "--around", "6", "--rings", "5"]));
     let lib = dir.join("lib.json");
     ok(Command::new(BIN).args(["library", "build"]).arg(&src).arg("-o").arg(&lib));
     let state = dir.join("state");

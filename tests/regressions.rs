@@ -174,15 +174,9 @@ fn item2_a_non_manifold_fan_has_linear_adjacency() {
 fn watch_first_item(dir: &Path) -> SourceItem {
     let shutdown = Arc::new(AtomicBool::new(false));
     let clock = FakeClock::new();
-    let mut source = WatchSource::start_with_clock(
-        dir,
-        &InputSettings::default(),
-        &settings(0.1),
-        shutdown,
-        None,
-        Box::new(clock),
-    )
-    .unwrap();
+    let mut source =
+        WatchSource::start_with_clock(dir, &InputSettings::default(), &settings(0.1), shutdown, None, Box::new(clock))
+            .unwrap();
     source.next_item().unwrap()
 }
 
@@ -289,10 +283,8 @@ fn item4_a_gap_beyond_max_gap_is_an_error_event_not_billions_of_frames() {
     std::fs::write(g.join("0001.obj"), quad_obj(1)).unwrap();
     std::fs::write(g.join("99999999999.obj"), quad_obj(2)).unwrap();
     let events = dir.path().join("ev.jsonl");
-    let out = capped(Command::new(BIN).arg("replay").arg(&g).arg("--events").arg(&events).args([
-        "--set",
-        "resample.fps=30",
-    ]));
+    let out =
+        capped(Command::new(BIN).arg("replay").arg(&g).arg("--events").arg(&events).args(["--set", "resample.fps=30"]));
     out.assert_clean("replay over a 3.3e9 s gap");
     let text = std::fs::read_to_string(&events).unwrap();
     assert!(text.contains("resample.max_gap"), "{text}");
@@ -334,7 +326,8 @@ fn item5_a_library_edited_to_exact_ged_stays_bounded() {
     std::fs::write(&path, lib.to_string()).unwrap();
     let src = dir.path().join("bend-middle");
     let events = dir.path().join("ev.jsonl");
-    let out = capped(Command::new(BIN).arg("replay").arg(&src).arg("--library").arg(&path).arg("--events").arg(&events));
+    let out =
+        capped(Command::new(BIN).arg("replay").arg(&src).arg("--library").arg(&path).arg("--events").arg(&events));
     out.assert_clean("replay with an exact-GED library");
     assert!(out.status == Some(0), "{out:?}");
 }
@@ -467,7 +460,12 @@ impl Outcome {
         assert_ne!(self.status, Some(101), "{case}: {} exited 101: {}", self.what, self.stderr);
         assert!(self.status.is_some(), "{case}: {} was killed by a signal: {}", self.what, self.stderr);
         if self.status != Some(0) {
-            assert!(self.stderr.contains("error"), "{case}: {} failed without a clear error: {}", self.what, self.stderr);
+            assert!(
+                self.stderr.contains("error"),
+                "{case}: {} failed without a clear error: {}",
+                self.what,
+                self.stderr
+            );
         }
     }
 }

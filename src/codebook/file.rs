@@ -153,7 +153,7 @@ fn validate_values(f: &CodebookFile) -> Result<(), String> {
     }
     for (i, row) in f.pca.basis.iter().enumerate() {
         let norm: f64 = row.iter().map(|x| x * x).sum::<f64>().sqrt();
-        if !((norm - 1.0).abs() <= 1e-6) {
+        if norm.is_nan() || (norm - 1.0).abs() > 1e-6 {
             return Err(format!("pca.basis[{i}] has length {norm}; the principal axes are unit vectors"));
         }
     }
