@@ -229,6 +229,34 @@ mod tests {
         Compact::new(&KeyFrameGraph::from_kinds(&kinds, &edges))
     }
 
+    /// The documented claim of `EXACT_NODE_BUDGET`: pairs within `auto`'s default 8 nodes always finish.
+    #[test]
+    fn pairs_of_up_to_eight_nodes_finish_within_the_budget() {
+        let mut rng = crate::rng::SplitMix64::new(3);
+        let cost = CostModel { relabel_cost: 1.0 };
+        for case in 0..300 {
+            let graph = |rng: &mut crate::rng::SplitMix64| {
+                let n = 1 + (rng.uniform(0.0, 8.0) as u32).min(7);
+                let kinds: Vec<NodeKind> = (0..n)
+                    .map(|_| if rng.uniform(0.0, 1.0) < 0.5 { NodeKind::Rigid } else { NodeKind::Deformed })
+                    .collect();
+                let density = rng.uniform(0.1, 0.9);
+                let mut edges = Vec::new();
+                for i in 0..n {
+                    for j in i + 1..n {
+                        if rng.uniform(0.0, 1.0) < density {
+                            edges.push([i, j]);
+                        }
+                    }
+                }
+                Compact::new(&KeyFrameGraph::from_kinds(&kinds, &edges))
+            };
+            let (a, b) = (graph(&mut rng), graph(&mut rng));
+            let (_, finished) = exact_path_bounded(&a, &b, &cost, crate::graph::ged::EXACT_NODE_BUDGET);
+            assert!(finished, "case {case}: {} and {} nodes", a.n(), b.n());
+        }
+    }
+
     #[test]
     fn a_bounded_search_stops_with_an_upper_bound_and_says_so() {
         let cost = CostModel { relabel_cost: 1.0 };
