@@ -189,7 +189,8 @@ fn parse_header(bytes: &[u8], origin: &str) -> Result<Header, ReadError> {
     let lerr = |line: usize, reason: String| ReadError::Line { origin: origin.to_string(), line, reason };
     let mut c = Cursor::new(bytes, 1);
     if c.token() != b"ply" || !c.at_eol() {
-        return Err(lerr(1, "not a PLY file: the first line must be `ply`".into()));
+        let bom = if bytes.starts_with(b"\xEF\xBB\xBF") { " (remove the UTF-8 byte-order mark before it)" } else { "" };
+        return Err(lerr(1, format!("not a PLY file: the first line must be `ply`{bom}")));
     }
     c.next_line();
     let mut format = None;
