@@ -572,7 +572,14 @@ fn cmd_library_show(args: LibraryShowArgs) -> Result<()> {
     writeln!(out, "training: {} graphs, {} distinct", cb.training.graphs, cb.training.distinct_graphs)?;
     for r in &cb.references {
         let labels: Vec<String> = r.labels.iter().map(|l| l.to_string()).collect();
-        writeln!(out, "{:<32} {:>4} key frames: {}", r.name, r.labels.len(), labels.join(" "))?;
+        // Names come from the file: control characters (ANSI escapes, newlines) are shown escaped.
+        writeln!(
+            out,
+            "{:<32} {:>4} key frames: {}",
+            r.name.escape_debug().to_string(),
+            r.labels.len(),
+            labels.join(" ")
+        )?;
     }
     Ok(())
 }
@@ -676,7 +683,11 @@ fn run_live(
         source.next_item()
     });
     let store = store.as_mut().map(|s| s as &mut dyn CheckpointStore);
-    live::run(&stream, start, items, &mut sink, store, Some(&shutdown))?;
+    let outcome = live::run(&stream, start, items, &mut sink, store, Some(&shutdown))?;
+    // Stopped before anything arrived: nothing to do but say what was not taken.
+    for message in &outcome.untaken {
+        eprintln!("strainmatch: {message}");
+    }
     Ok(())
 }
 

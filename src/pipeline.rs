@@ -69,7 +69,9 @@ impl From<SourceItem> for Input {
             SourceItem::Error(e) => {
                 let origin = match &e {
                     SourceError::Read { error, .. } | SourceError::Rejected { error, .. } => read_error_origin(error),
-                    SourceError::Late { path, .. } | SourceError::Source { path, .. } => path.clone(),
+                    SourceError::Late { path, .. }
+                    | SourceError::Incomplete { path, .. }
+                    | SourceError::Source { path, .. } => path.clone(),
                 };
                 Input::Error { origin, message: e.to_string(), position: e.index() }
             }
@@ -693,7 +695,8 @@ impl FrontStage {
             topology: topology.clone(),
             strain: StrainStage::new(topology, &config.strain),
             on_error: config.input.on_error,
-            resampler: (config.resample.fps > 0.0).then(|| Resampler::new(config.resample.fps)),
+            resampler: (config.resample.fps > 0.0)
+                .then(|| Resampler::with_max_gap(config.resample.fps, config.resample.max_gap)),
             last_index: None,
             last_position: None,
             last_time: None,
@@ -740,7 +743,22 @@ impl Stage for FrontStage {
                 self.last_time = Some(frame.time);
                 match &mut self.resampler {
                     None => out.push(Msg::Data(self.strain.push(&frame))),
-                    Some(r) => out.extend(r.push(frame).iter().map(|f| Msg::Data(self.strain.push(f)))),
+                    Some(r) => {
+                        let origin = frame.origin.clone();
+                        let frames = r.push(frame);
+                        if let Some(gap) = r.take_gap() {
+                            let message = format!(
+                                "{:.6} s after {}: more than resample.max_gap, not interpolated across; \
+                                 resampling restarts at this frame",
+                                gap.seconds, gap.from
+                            );
+                            self.reject(origin, message, out);
+                            if self.on_error == OnError::Stop {
+                                return;
+                            }
+                        }
+                        out.extend(frames.iter().map(|f| Msg::Data(self.strain.push(f))));
+                    }
                 }
             }
             Input::Error { origin, message, position } => {

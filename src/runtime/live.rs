@@ -42,7 +42,9 @@ pub enum LiveError {
         stream: String,
     },
     /// The first frame carries no faces (a PC2 cache without its mesh).
-    #[error("{origin}: the first frame carries no faces")]
+    #[error(
+        "{origin}: the first frame carries no faces; it fixes the topology, so it must be an OBJ or PLY with faces"
+    )]
     NoFaces {
         /// The frame.
         origin: String,
@@ -156,12 +158,14 @@ pub fn start(
 }
 
 /// How a run ended.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
 pub struct Outcome {
     /// How the stream ended (`None`: nothing ran, the stream had already ended or stopped before a frame).
     pub ending: Option<Ending>,
     /// Checkpoints saved.
     pub checkpoints: u64,
+    /// Stopped before the first frame: what the source reported and was not taken (the caller shows it).
+    pub untaken: Vec<String>,
 }
 
 /// Runs `items` through `stream`'s chain into `sink`, saving checkpoints in `store` every
@@ -194,7 +198,16 @@ pub fn run<'a>(
                 match items.next() {
                     Some(SourceItem::Frame(f)) => break f,
                     Some(item) => early.push(Input::from(item)),
-                    None if shutdown.is_some_and(|s| s.load(Ordering::Relaxed)) => return Ok(Outcome::default()),
+                    None if shutdown.is_some_and(|s| s.load(Ordering::Relaxed)) => {
+                        let untaken = early
+                            .iter()
+                            .filter_map(|i| match i {
+                                Input::Error { message, .. } => Some(message.clone()),
+                                _ => None,
+                            })
+                            .collect();
+                        return Ok(Outcome { untaken, ..Outcome::default() });
+                    }
                     None => return Err(LiveError::NoFrames { stream: stream.name.clone() }),
                 }
             };
@@ -228,5 +241,5 @@ pub fn run<'a>(
         let mut chain = chain;
         run_inline(&mut chain, inputs, options, |m| out.handle(m))?;
     }
-    Ok(Outcome { ending: out.ended, checkpoints: out.saved })
+    Ok(Outcome { ending: out.ended, checkpoints: out.saved, untaken: Vec::new() })
 }
