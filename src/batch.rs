@@ -121,8 +121,11 @@ impl SequenceRun {
     }
 }
 
-/// The name of a recording: its folder or file stem.
+/// The name of a recording: its folder or file stem (`STEM#ANIMATION` for a glTF animation).
 pub fn sequence_name(path: &Path) -> String {
+    if let (file, Some(animation)) = crate::gltf::split_animation(path) {
+        return format!("{}#{animation}", sequence_name(&file));
+    }
     let p = if path.is_dir() { path.file_name() } else { path.file_stem() };
     p.map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| path.display().to_string())
 }

@@ -176,11 +176,14 @@ pub struct InputSettings {
     pub fps: f64,
     /// `skip` or `stop` on a bad frame.
     pub on_error: OnError,
+    /// The animation of a glTF recording named without `#ANIMATION` (`--animation`); empty: the file's
+    /// only animation.
+    pub animation: String,
 }
 
 impl Default for InputSettings {
     fn default() -> Self {
-        Self { fps: 30.0, on_error: OnError::Skip }
+        Self { fps: 30.0, on_error: OnError::Skip, animation: String::new() }
     }
 }
 

@@ -15,6 +15,7 @@ pub mod config;
 pub mod demo;
 pub mod eval;
 pub mod events;
+pub mod gltf;
 pub mod graph;
 pub mod io;
 pub mod labels;

@@ -1,4 +1,5 @@
-//! Replay of a recording: a directory of frame files or a PC2 cache with its mesh, read lazily (one frame
+//! Replay of a recording: a directory of frame files, a PC2 cache with its mesh, or a glTF animation
+//! (evaluated at `index / input.fps` after its first key, see [`crate::gltf`]), read lazily (one frame
 //! in memory at a time) and optionally paced at the recording's own rate (`--realtime`).
 //!
 //! Numbering is that of [`crate::io::sequence`] and matches [`super::watch::WatchSource`] on the same
@@ -20,6 +21,7 @@ use crate::mesh::Frame;
 enum Recording {
     Directory { files: Vec<(u64, PathBuf)>, fps: f64 },
     Pc2 { file: Pc2File, faces: Arc<Vec<[u32; 3]>>, fps: f64, truncation_reported: bool },
+    Gltf { character: Box<crate::gltf::Character>, frames: u64, fps: f64, origin: String },
 }
 
 /// Paces frames at their time stamps: frame time `t` is yielded at `start + (t - t0)` on the clock.
@@ -45,8 +47,9 @@ impl std::fmt::Debug for ReplaySource {
 }
 
 impl ReplaySource {
-    /// Opens a directory of frame files, or a `.pc2` file whose mesh is the `.obj` or `.ply` of the same
-    /// stem beside it (else use [`ReplaySource::open_pc2`]). `resume_after = Some(i)` skips positions `<= i`.
+    /// Opens a directory of frame files, a `.pc2` file whose mesh is the `.obj` or `.ply` of the same
+    /// stem beside it (else use [`ReplaySource::open_pc2`]), or a glTF file (`FILE.gltf#ANIMATION`, or the
+    /// animation `input.animation` names, or the file's only one). `resume_after = Some(i)` skips positions `<= i`.
     pub fn open(path: &Path, input: &InputSettings, resume_after: Option<u64>) -> Result<Self, ReadError> {
         if path.is_dir() {
             let mut files = list_frame_files(path)?;
@@ -70,11 +73,18 @@ impl ReplaySource {
             }
             return Ok(Self::new(Recording::Directory { files, fps: input.fps }, resume_after));
         }
+        if crate::gltf::is_gltf_path(path) {
+            let animation = Some(input.animation.as_str()).filter(|a| !a.is_empty());
+            let character = crate::gltf::Character::open(path, animation)?;
+            let (frames, origin) = (character.frame_count(input.fps), character.origin());
+            let character = Box::new(character);
+            return Ok(Self::new(Recording::Gltf { character, frames, fps: input.fps, origin }, resume_after));
+        }
         let is_pc2 = path.extension().and_then(|e| e.to_str()).is_some_and(|e| e.eq_ignore_ascii_case("pc2"));
         if !is_pc2 {
             return Err(ReadError::Content {
                 origin: path.display().to_string(),
-                reason: "a recording is a directory of frame files or a .pc2 point cache".into(),
+                reason: "a recording is a directory of frame files, a .pc2 point cache or a .gltf/.glb file".into(),
             });
         }
         let mesh = ["obj", "ply", "OBJ", "PLY"].iter().map(|e| path.with_extension(e)).find(|p| p.is_file());
@@ -134,6 +144,7 @@ impl ReplaySource {
         match &self.recording {
             Recording::Directory { files, .. } => files.len() as u64,
             Recording::Pc2 { file, .. } => u64::from(file.header().samples),
+            Recording::Gltf { frames, .. } => *frames,
         }
     }
 
@@ -195,6 +206,22 @@ impl ReplaySource {
                     }),
                     Err(error) => SourceItem::Error(SourceError::Read { index, error }),
                 })
+            }
+            Recording::Gltf { character, frames, fps, origin } => {
+                if index >= *frames {
+                    return None;
+                }
+                self.position += 1;
+                let time = index as f64 / *fps;
+                let mut positions = Vec::new();
+                character.positions_at(time, &mut positions);
+                Some(SourceItem::Frame(Frame {
+                    index,
+                    time,
+                    positions,
+                    faces: Some(character.scene.faces().clone()),
+                    origin: format!("{origin}@{index}"),
+                }))
             }
         }
     }
