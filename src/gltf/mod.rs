@@ -90,7 +90,17 @@ impl Asset {
     /// buffers are an error, as for fuzzing).
     pub fn from_bytes(bytes: &[u8], base: Option<&Path>, origin: &str) -> Result<Self, GltfError> {
         let err = |element: String, reason: String| GltfError { origin: origin.to_owned(), element, reason };
-        let gltf = gltf::Gltf::from_slice(bytes).map_err(|e| err(String::new(), format!("not a valid glTF 2.0 file: {e}")))?;
+        let invalid = |e: gltf::Error| err(String::new(), format!("not a valid glTF 2.0 file: {e}"));
+        // gltf-json 1.4's validation indexes some arrays unchecked and skips animation channels: check
+        // those on an unvalidated parse first, and treat a panic left in it as an invalid file.
+        let unchecked = gltf::Gltf::from_slice_without_validation(bytes).map_err(invalid)?;
+        check_unvalidated(&unchecked.document).map_err(|(element, reason)| err(element, reason))?;
+        drop(unchecked);
+        let validated = std::panic::catch_unwind(|| gltf::Gltf::from_slice(bytes));
+        let gltf = match validated {
+            Ok(result) => result.map_err(invalid)?,
+            Err(_) => return Err(err(String::new(), "not a valid glTF 2.0 file (the validator failed on it)".into())),
+        };
         let mut blob = gltf.blob;
         let document = gltf.document;
         let mut buffers = Vec::with_capacity(document.buffers().len());
@@ -253,6 +263,38 @@ impl Asset {
             )),
         }
     }
+}
+
+/// What `gltf-json` 1.4 does not validate before using it: every channel's target node and path (its
+/// `Animation::validate` skips the channels; the wrapper unwraps them) and primitives' attribute accessors
+/// (its primitive hook indexes `accessors` unchecked).
+fn check_unvalidated(document: &gltf::Document) -> Result<(), (String, String)> {
+    use gltf::json::validation::Checked;
+    let root = document.as_json();
+    for (m, mesh) in root.meshes.iter().enumerate() {
+        for (p, prim) in mesh.primitives.iter().enumerate() {
+            let targets = prim.targets.iter().flatten().flat_map(|t| [t.positions, t.normals, t.tangents]).flatten();
+            let all = prim.attributes.values().copied().chain(prim.indices).chain(targets);
+            if let Some(bad) = all.map(|i| i.value()).find(|&i| i >= root.accessors.len()) {
+                return Err((format!("meshes[{m}].primitives[{p}]"), format!("refers to accessor {bad}, which does not exist")));
+            }
+        }
+    }
+    for (a, anim) in root.animations.iter().enumerate() {
+        for (c, ch) in anim.channels.iter().enumerate() {
+            let el = format!("animations[{a}].channels[{c}]");
+            if ch.target.node.value() >= root.nodes.len() {
+                return Err((format!("{el}.target.node"), format!("node {} does not exist", ch.target.node.value())));
+            }
+            if matches!(ch.target.path, Checked::Invalid) {
+                return Err((
+                    format!("{el}.target.path"),
+                    "expected translation, rotation, scale or weights".into(),
+                ));
+            }
+        }
+    }
+    Ok(())
 }
 
 /// One raw accessor component: the bits (as read, little-endian) and their type.
