@@ -70,7 +70,8 @@ pub struct ClassedSequence {
 
 /// Lists ROOT's classes and their sequences, ordered by class name, then by sequence path. In a class
 /// folder, every subdirectory is a sequence of frame files and every `.pc2` file is a point cache (its
-/// mesh, an OBJ or PLY of the same stem beside it, is not a sequence of its own); other files are ignored.
+/// mesh, an OBJ or PLY of the same stem beside it, is not a sequence of its own); every `.gltf`/`.glb` file
+/// is one sequence per animation (`FILE.gltf#ANIMATION`); other files are ignored.
 /// Hidden entries (starting with `.`) are skipped.
 pub fn discover(root: &Path) -> Result<Vec<ClassedSequence>, EvalError> {
     let list = |dir: &Path| -> Result<Vec<PathBuf>, EvalError> {
@@ -91,7 +92,17 @@ pub fn discover(root: &Path) -> Result<Vec<ClassedSequence>, EvalError> {
         let class = batch::sequence_name(&class_dir);
         for path in list(&class_dir)? {
             let is_pc2 = path.extension().is_some_and(|e| e.eq_ignore_ascii_case("pc2"));
-            if path.is_dir() || (is_pc2 && path.is_file()) {
+            if crate::gltf::is_gltf_path(&path) && path.is_file() {
+                // A glTF file stands for one sequence per animation.
+                let asset = crate::gltf::Asset::open(&path).map_err(|e| EvalError::List {
+                    path: path.display().to_string(),
+                    reason: e.to_string(),
+                })?;
+                for name in asset.animation_names() {
+                    let path = PathBuf::from(format!("{}#{name}", path.display()));
+                    found.push(ClassedSequence { class: class.clone(), path });
+                }
+            } else if path.is_dir() || (is_pc2 && path.is_file()) {
                 found.push(ClassedSequence { class: class.clone(), path });
             }
         }

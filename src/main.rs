@@ -54,11 +54,20 @@ struct ConfigArgs {
     /// Override one key, e.g. --set segments.max_lag=unlimited (repeatable).
     #[arg(long = "set", value_name = "KEY=VALUE", global = true)]
     set: Vec<String>,
+    /// The animation of a glTF recording given without `#ANIMATION` (sets input.animation).
+    #[arg(long, value_name = "NAME", global = true)]
+    animation: Option<String>,
+    /// Frame rate: time stamps of frame files, sampling rate of glTF animations (sets input.fps).
+    #[arg(long, value_name = "FPS", global = true)]
+    fps: Option<f64>,
 }
 
 impl ConfigArgs {
     fn load(&self) -> Result<Config> {
-        Ok(Config::load(self.config.as_deref(), &self.set)?)
+        let mut set = self.set.clone();
+        set.extend(self.animation.iter().map(|a| format!("input.animation={a}")));
+        set.extend(self.fps.iter().map(|f| format!("input.fps={f}")));
+        Ok(Config::load(self.config.as_deref(), &set)?)
     }
 }
 
@@ -107,7 +116,8 @@ enum LibraryCommand {
 
 #[derive(Args)]
 struct LibraryBuildArgs {
-    /// Reference recordings (directories of frames or .pc2 files); names come from the folder names.
+    /// Reference recordings (directories of frames, .pc2 files, or glTF animations FILE.gltf#ANIMATION);
+    /// names come from the folder or file names.
     #[arg(required = true)]
     seqs: Vec<PathBuf>,
     /// Where to write the library (JSON).
@@ -175,7 +185,8 @@ struct LiveArgs {
 
 #[derive(Args)]
 struct ReplayArgs {
-    /// A recording: a directory of frames or a .pc2 file (with a mesh of the same name beside it).
+    /// A recording: a directory of frames, a .pc2 file (with a mesh of the same name beside it), or a
+    /// .gltf/.glb animation (FILE.gltf#ANIMATION or --animation).
     seq: PathBuf,
     /// Pace the replay at the recording's own rate.
     #[arg(long)]
@@ -188,7 +199,8 @@ struct ReplayArgs {
 
 #[derive(Args)]
 struct SegmentArgs {
-    /// A directory of per-frame OBJ/PLY files (ordered by the last number in the name), or a .pc2 file.
+    /// A directory of per-frame OBJ/PLY files (ordered by the last number in the name), a .pc2 file, or a
+    /// .gltf/.glb animation (FILE.gltf#ANIMATION or --animation; sampled at input.fps).
     seq: PathBuf,
     /// Write events here instead of stdout.
     #[arg(long, value_name = "FILE")]
@@ -213,6 +225,10 @@ struct SegmentArgs {
     /// rigid) into this directory (re-reads the recording after segmenting it).
     #[arg(long, value_name = "DIR")]
     ply_dir: Option<PathBuf>,
+    /// Write the sequence as a labelled glTF binary (one node per frame with the labels as vertex
+    /// colours, shown in turn by a STEP animation; opens in Blender and glTF viewers).
+    #[arg(long, value_name = "F.glb")]
+    gltf_out: Option<PathBuf>,
     /// A library (from `library build`): key frames get their codebook label, and match events follow.
     #[arg(long, short)]
     library: Option<PathBuf>,
@@ -377,8 +393,8 @@ fn cmd_segment(args: SegmentArgs) -> Result<()> {
     let config = args.config.load()?;
     let keep = Keep {
         strain: args.dump_strain.is_some(),
-        labels: args.dump_labels.is_some() || args.image.is_some() || args.ply_dir.is_some(),
-        st: args.dump_st.is_some() || args.image.is_some() || args.ply_dir.is_some(),
+        labels: args.dump_labels.is_some() || args.image.is_some() || args.ply_dir.is_some() || args.gltf_out.is_some(),
+        st: args.dump_st.is_some() || args.image.is_some() || args.ply_dir.is_some() || args.gltf_out.is_some(),
     };
     let post = match &args.library {
         Some(p) => Some(PostStage::with_codebook(Arc::new(Codebook::load(p)?), &config)?),
@@ -416,6 +432,9 @@ fn cmd_segment(args: SegmentArgs) -> Result<()> {
     }
     if let Some(dir) = &args.ply_dir {
         write_coloured_plys(&args.seq, dir, &config, &run)?;
+    }
+    if let Some(path) = &args.gltf_out {
+        write_labelled_glb(&args.seq, path, &config, &run)?;
     }
     if let Some(dir) = &args.dot_dir {
         fs::create_dir_all(dir)?;
@@ -538,6 +557,31 @@ fn write_coloured_plys(seq: &Path, dir: &Path, config: &Config, run: &strainmatc
         )?;
         w.flush()?;
     }
+    Ok(())
+}
+
+/// Re-reads the recording and writes it as a labelled GLB (refusing to replace an existing file).
+fn write_labelled_glb(seq: &Path, out: &Path, config: &Config, run: &strainmatch::batch::SequenceRun) -> Result<()> {
+    let mut source = ReplaySource::open(seq, &config.input, None)?;
+    let faces = run.topology.faces();
+    let mut glb = strainmatch::gltf::write::LabelledGlb::new(faces);
+    let mut colours = vec![[0u8; 3]; faces.len()];
+    while let Some(item) = source.next_item() {
+        let SourceItem::Frame(frame) = item else { continue };
+        let Ok(row) = run.frames.binary_search(&frame.index) else { continue };
+        for (t, c) in colours.iter_mut().enumerate() {
+            *c = render::category(run.labels[row][t], run.st[row][t]);
+        }
+        glb.push(frame.time, &frame.positions, &colours);
+    }
+    let file = fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(out)
+        .with_context(|| format!("creating {} (an existing file is not replaced)", out.display()))?;
+    let mut w = BufWriter::new(file);
+    glb.finish(&mut w)?;
+    w.flush()?;
     Ok(())
 }
 

@@ -78,6 +78,9 @@ impl std::fmt::Debug for Asset {
 /// Largest file or external buffer read (a guard against a corrupt length, not a format limit).
 const MAX_FILE_BYTES: u64 = 2 << 30;
 
+/// Largest number of components of an accessor without a buffer view (it holds zeros, or sparse values).
+const MAX_ZERO_COMPONENTS: usize = 1 << 26;
+
 impl Asset {
     /// Reads and validates `path` (`.gltf` or `.glb`); external buffers are resolved beside it.
     pub fn open(path: &Path) -> Result<Self, GltfError> {
@@ -183,10 +186,12 @@ impl Asset {
         let size = kind.size();
         let count = accessor.count();
         let total = count.checked_mul(width).ok_or_else(|| self.error(element, "count overflows"))?;
-        if total > (MAX_FILE_BYTES as usize) {
-            return Err(self.error(element, format!("count {count} is larger than any buffer")));
+        // Bytes are range-checked below before anything is allocated; an accessor without a buffer view
+        // (all zeros) is bounded so that a corrupt count cannot exhaust memory.
+        if accessor.view().is_none() && total > MAX_ZERO_COMPONENTS {
+            return Err(self.error(element, format!("count {count} without a bufferView is implausibly large")));
         }
-        let mut out = vec![Component { raw: 0, kind }; total];
+        let mut out = Vec::new();
         if let Some(view) = accessor.view() {
             let data = self.view_bytes(&view)?;
             let elem = size * width;
@@ -208,12 +213,16 @@ impl Asset {
                     ));
                 }
             }
+            out = vec![Component { raw: 0, kind }; total];
             for i in 0..count {
                 for c in 0..width {
                     let at = start + i * stride + c * size;
                     out[i * width + c] = Component::read(&data[at..at + size], kind);
                 }
             }
+        }
+        if out.is_empty() {
+            out = vec![Component { raw: 0, kind }; total];
         }
         if let Some(sparse) = accessor.sparse() {
             let n = sparse.count();
