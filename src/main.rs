@@ -64,10 +64,15 @@ struct ConfigArgs {
 
 impl ConfigArgs {
     fn load(&self) -> Result<Config> {
+        Ok(Config::load(self.config.as_deref(), &self.sets())?)
+    }
+
+    /// `--set` overrides with `--animation` and `--fps` appended as theirs.
+    fn sets(&self) -> Vec<String> {
         let mut set = self.set.clone();
         set.extend(self.animation.iter().map(|a| format!("input.animation={a}")));
         set.extend(self.fps.iter().map(|f| format!("input.fps={f}")));
-        Ok(Config::load(self.config.as_deref(), &set)?)
+        set
     }
 }
 
@@ -251,9 +256,14 @@ struct SynthSkinArgs {
     /// The motion capture.
     #[arg(long)]
     bvh: PathBuf,
-    /// A mesh in the skeleton's rest pose to bind (OBJ or PLY); default: tubes around the bones.
+    /// A mesh in the skeleton's rest pose to bind (OBJ or PLY), or a skinned glTF character (.gltf/.glb)
+    /// whose skeleton the motion is retargeted onto by joint names; default: tubes around the bones.
     #[arg(long)]
     mesh: Option<PathBuf>,
+    /// Joint-name map for a glTF --mesh: lines `GLTF_JOINT BVH_JOINT` (`#` comments); it wins over the
+    /// built-in table of common names.
+    #[arg(long, value_name = "FILE")]
+    map: Option<PathBuf>,
     /// Output directory.
     #[arg(short, long)]
     out: PathBuf,
@@ -480,13 +490,17 @@ fn cmd_synth(cmd: SynthCommand) -> Result<()> {
             let config = a.config.load()?;
             let bvh = strainmatch::motion::bvh::read_bvh(&a.bvh)?;
             let mesh = match &a.mesh {
+                Some(p) if strainmatch::gltf::is_gltf_path(p) => None,
                 Some(p) => {
                     let m = strainmatch::io::read_mesh_file(p)?;
                     Some((m.positions, m.faces))
                 }
                 None => None,
             };
-            let seq = strainmatch::motion::skin::skin_sequence(&bvh, mesh, a.every)?;
+            let seq = match &a.mesh {
+                Some(p) if strainmatch::gltf::is_gltf_path(p) => retarget_sequence(&bvh, p, a.map.as_deref(), a.every)?,
+                _ => strainmatch::motion::skin::skin_sequence(&bvh, mesh, a.every)?,
+            };
             match a.format.as_str() {
                 "obj" => write_obj_frames(&a.out, &seq.faces, &seq.frames)?,
                 "pc2" => {
@@ -585,6 +599,37 @@ fn write_labelled_glb(seq: &Path, out: &Path, config: &Config, run: &strainmatch
     Ok(())
 }
 
+/// A BVH retargeted onto the skinned glTF character `mesh` (joint names, optional map file).
+fn retarget_sequence(
+    bvh: &strainmatch::motion::bvh::Bvh,
+    mesh: &Path,
+    map: Option<&Path>,
+    every: usize,
+) -> Result<strainmatch::motion::skin::SkinnedSequence> {
+    use strainmatch::motion::retarget::{JointMap, Retarget, parse_map};
+    let (file, _) = strainmatch::gltf::split_animation(mesh);
+    let asset = strainmatch::gltf::Asset::open(&file)?;
+    let scene = strainmatch::gltf::Scene::from_asset(&asset)?;
+    let explicit = match map {
+        Some(p) => {
+            let text = fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+            parse_map(&text, &p.display().to_string())?
+        }
+        None => Vec::new(),
+    };
+    let origin = map.map_or_else(String::new, |p| p.display().to_string());
+    let joint_map = JointMap::build(&scene, bvh, &explicit, &origin)?;
+    let names = scene.node_names();
+    let unmapped = scene.skin_joints().flatten().filter(|j| !joint_map.pairs.iter().any(|p| p.0 == **j)).count();
+    for &(g, b) in &joint_map.pairs {
+        tracing::info!(gltf = %names[g], bvh = %bvh.joints[b].name, "joint mapped");
+    }
+    eprintln!("retargeting: {} joints mapped, {unmapped} follow their parent (RUST_LOG=info lists the pairs)", joint_map.pairs.len());
+    let retarget = Retarget::new(&scene, bvh, joint_map);
+    let frames = retarget.frames(&scene, bvh, every)?;
+    Ok(strainmatch::motion::skin::SkinnedSequence { faces: scene.faces().to_vec(), frames, frame_time: bvh.frame_time * every as f64 })
+}
+
 /// Writes frames as `DIR/0000.obj`, `DIR/0001.obj`, ...
 fn write_obj_frames(dir: &Path, faces: &[[u32; 3]], frames: &[Vec<strainmatch::math::Vec3>]) -> Result<()> {
     fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
@@ -655,7 +700,7 @@ fn stderr_is_terminal() -> bool {
 
 fn cmd_demo(args: DemoArgs) -> Result<()> {
     let mut sets: Vec<String> = strainmatch::demo::DEMO_OVERRIDES.iter().map(|s| s.to_string()).collect();
-    sets.extend(args.config.set.iter().cloned());
+    sets.extend(args.config.sets());
     let config = Config::load(args.config.config.as_deref(), &sets)?;
     let out = &args.out;
     fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
@@ -773,7 +818,7 @@ fn cmd_library_show(args: LibraryShowArgs) -> Result<()> {
 }
 
 fn cmd_similarity(args: SimilarityArgs) -> Result<()> {
-    let mut sets = args.config.set.clone();
+    let mut sets = args.config.sets();
     if let Some(m) = &args.mode {
         sets.push(format!("codebook.mode={m}"));
     }

@@ -713,3 +713,33 @@ fn fox_frame_zero_is_the_bind_pose_moved_by_the_first_keyframe() {
         }
     }
 }
+
+/// Retargeting by joint name: a BVH whose `tip` turns 90° about z bends the glTF two-joint bar exactly as
+/// the file's own animation does at its last key, and its rest frame gives the bind pose.
+#[test]
+fn retargeting_turns_mapped_joints_in_world_space() {
+    use strainmatch::motion::retarget::{JointMap, Retarget};
+    let bvh = strainmatch::motion::bvh::parse_bvh(
+        "HIERARCHY\nROOT root\n{\n OFFSET 0 0 0\n CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation\n \
+         JOINT tip\n {\n  OFFSET 1 0 0\n  CHANNELS 3 Zrotation Xrotation Yrotation\n  End Site\n  {\n   OFFSET 1 0 0\n  }\n }\n}\n\
+         MOTION\nFrames: 2\nFrame Time: 0.1\n0 0 0 0 0 0 0 0 0\n0 0 0 0 0 0 90 0 0\n",
+        "two.bvh",
+    )
+    .unwrap();
+    let c = open_bytes(&two_joint(&[0.0, 1.0], &[z_quat(0.0), z_quat(FRAC_PI_2)].concat()), None).unwrap();
+    let map = JointMap::build(&c.scene, &bvh, &[], "").unwrap();
+    assert_eq!(map.pairs, [(0, 0), (1, 1)]);
+    let retarget = Retarget::new(&c.scene, &bvh, map);
+    let frames = retarget.frames(&c.scene, &bvh, 1).unwrap();
+    let to_vec = |f: &[Vec3]| f.iter().map(|p| Vector3::from(*p)).collect::<Vec<_>>();
+    assert_close(&frames[0], &to_vec(&at(&c, 0.0)), 1e-9, "rest frame");
+    assert_close(&frames[1], &to_vec(&at(&c, 1.0)), 1e-6, "tip turned 90°");
+    let none = strainmatch::motion::bvh::parse_bvh(
+        "HIERARCHY\nROOT other\n{\n OFFSET 0 0 0\n CHANNELS 3 Zrotation Xrotation Yrotation\n End Site\n {\n  OFFSET 1 0 0\n }\n}\n\
+         MOTION\nFrames: 1\nFrame Time: 0.1\n0 0 0\n",
+        "none.bvh",
+    )
+    .unwrap();
+    let e = JointMap::build(&c.scene, &none, &[], "").unwrap_err().to_string();
+    assert!(e.contains("--map") && e.contains("root, tip") && e.contains("other"), "{e}");
+}

@@ -1,6 +1,7 @@
 //! Real motions: BVH motion capture ([`bvh`]), forward kinematics and the bone model
 //! ([`skeleton`]), a tube character around the bones ([`character`]), linear blend skinning
-//! ([`skin`]) and key-pose interpolation ([`interpolate`]).
+//! ([`skin`]), key-pose interpolation ([`interpolate`]) and retargeting onto a glTF character's skeleton
+//! by joint names ([`retarget`]).
 //!
 //! These are the tools the paper used to make its test motions: capture skinned onto a mesh, and key
 //! poses of one connectivity joined by linear interpolation. Everything here is pure computation
@@ -10,6 +11,7 @@
 pub mod bvh;
 pub mod character;
 pub mod interpolate;
+pub mod retarget;
 pub mod skeleton;
 pub mod skin;
 
