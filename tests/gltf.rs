@@ -743,3 +743,19 @@ fn retargeting_turns_mapped_joints_in_world_space() {
     let e = JointMap::build(&c.scene, &none, &[], "").unwrap_err().to_string();
     assert!(e.contains("--map") && e.contains("root, tip") && e.contains("other"), "{e}");
 }
+
+/// `eval` discovery: a glTF file in a class folder stands for one sequence per animation.
+#[test]
+fn eval_discovers_one_sequence_per_gltf_animation() {
+    let (_, good) = valid_doc();
+    let mut d = good.clone();
+    let a = d["animations"][0].clone();
+    d["animations"] = json!([a.clone(), {"name": "other", "channels": a["channels"], "samplers": a["samplers"]}]);
+    let root = tempfile::tempdir().unwrap();
+    std::fs::create_dir(root.path().join("bend")).unwrap();
+    std::fs::write(root.path().join("bend/bar.gltf"), serde_json::to_vec(&d).unwrap()).unwrap();
+    let found = strainmatch::eval::discover(root.path()).unwrap();
+    let names: Vec<String> = found.iter().map(|s| strainmatch::batch::sequence_name(&s.path)).collect();
+    assert_eq!(names, ["bar#move", "bar#other"]);
+    assert!(found.iter().all(|s| s.class == "bend"));
+}
