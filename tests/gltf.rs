@@ -706,6 +706,12 @@ fn fox_frame_zero_is_the_bind_pose_moved_by_the_first_keyframe() {
         let c = Character::open(&seq, None).unwrap();
         let weld = c.scene.weld_map();
         assert_eq!(weld.len(), reference.len());
+        // Welding by position: as many vertices as distinct bind positions (-0 taken as +0).
+        let distinct: std::collections::HashSet<[u32; 3]> = positions.iter().map(|p| p.map(|x| (x + 0.0).to_bits())).collect();
+        assert_eq!(c.scene.vertex_count(), distinct.len(), "{name}: welded vertex count");
+        for (raw, &w) in weld.iter().enumerate() {
+            assert_eq!(positions[raw], positions[c.scene.weld_map().iter().position(|&x| x == w).unwrap()], "{name}: weld of {raw}");
+        }
         let scale = reference.iter().map(|p| p.norm()).fold(0.0, f64::max);
         for (raw, &w) in weld.iter().enumerate() {
             let d = (Vector3::from(frame.positions[w as usize]) - reference[raw]).norm();
