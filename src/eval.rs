@@ -94,10 +94,8 @@ pub fn discover(root: &Path) -> Result<Vec<ClassedSequence>, EvalError> {
             let is_pc2 = path.extension().is_some_and(|e| e.eq_ignore_ascii_case("pc2"));
             if crate::gltf::is_gltf_path(&path) && path.is_file() {
                 // A glTF file stands for one sequence per animation.
-                let asset = crate::gltf::Asset::open(&path).map_err(|e| EvalError::List {
-                    path: path.display().to_string(),
-                    reason: e.to_string(),
-                })?;
+                let asset = crate::gltf::Asset::open(&path)
+                    .map_err(|e| EvalError::List { path: path.display().to_string(), reason: e.to_string() })?;
                 for name in asset.animation_names() {
                     let path = PathBuf::from(format!("{}#{name}", path.display()));
                     found.push(ClassedSequence { class: class.clone(), path });

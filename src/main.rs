@@ -624,10 +624,17 @@ fn retarget_sequence(
     for &(g, b) in &joint_map.pairs {
         tracing::info!(gltf = %names[g], bvh = %bvh.joints[b].name, "joint mapped");
     }
-    eprintln!("retargeting: {} joints mapped, {unmapped} follow their parent (RUST_LOG=info lists the pairs)", joint_map.pairs.len());
+    eprintln!(
+        "retargeting: {} joints mapped, {unmapped} follow their parent (RUST_LOG=info lists the pairs)",
+        joint_map.pairs.len()
+    );
     let retarget = Retarget::new(&scene, bvh, joint_map);
     let frames = retarget.frames(&scene, bvh, every)?;
-    Ok(strainmatch::motion::skin::SkinnedSequence { faces: scene.faces().to_vec(), frames, frame_time: bvh.frame_time * every as f64 })
+    Ok(strainmatch::motion::skin::SkinnedSequence {
+        faces: scene.faces().to_vec(),
+        frames,
+        frame_time: bvh.frame_time * every as f64,
+    })
 }
 
 /// Writes frames as `DIR/0000.obj`, `DIR/0001.obj`, ...

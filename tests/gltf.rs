@@ -29,7 +29,7 @@ struct Builder {
 
 impl Builder {
     fn view(&mut self, bytes: &[u8]) -> usize {
-        while self.bin.len() % 4 != 0 {
+        while !self.bin.len().is_multiple_of(4) {
             self.bin.push(0);
         }
         self.views.push(json!({"buffer": 0, "byteOffset": self.bin.len(), "byteLength": bytes.len()}));
@@ -49,9 +49,12 @@ impl Builder {
         let view = self.view(&bytes);
         let mut acc = json!({"bufferView": view, "componentType": 5126, "count": values.len() / width, "type": ty});
         if width <= 4 {
-            let min: Vec<f32> = (0..width).map(|c| values.iter().skip(c).step_by(width).copied().fold(f32::INFINITY, f32::min)).collect();
-            let max: Vec<f32> =
-                (0..width).map(|c| values.iter().skip(c).step_by(width).copied().fold(f32::NEG_INFINITY, f32::max)).collect();
+            let min: Vec<f32> = (0..width)
+                .map(|c| values.iter().skip(c).step_by(width).copied().fold(f32::INFINITY, f32::min))
+                .collect();
+            let max: Vec<f32> = (0..width)
+                .map(|c| values.iter().skip(c).step_by(width).copied().fold(f32::NEG_INFINITY, f32::max))
+                .collect();
             acc["min"] = json!(min);
             acc["max"] = json!(max);
         }
@@ -63,13 +66,17 @@ impl Builder {
         let width = if ty == "VEC4" { 4 } else { 1 };
         let bytes: Vec<u8> = values.iter().flat_map(|v| v.to_le_bytes()).collect();
         let view = self.view(&bytes);
-        self.accessors.push(json!({"bufferView": view, "componentType": 5123, "count": values.len() / width, "type": ty}));
+        self.accessors
+            .push(json!({"bufferView": view, "componentType": 5123, "count": values.len() / width, "type": ty}));
         self.accessors.len() - 1
     }
 
     /// The document `rest` with accessors, views and the buffer as a base64 data URI.
     fn gltf(&self, mut rest: Value) -> Vec<u8> {
-        let uri = format!("data:application/octet-stream;base64,{}", base64::engine::general_purpose::STANDARD.encode(&self.bin));
+        let uri = format!(
+            "data:application/octet-stream;base64,{}",
+            base64::engine::general_purpose::STANDARD.encode(&self.bin)
+        );
         rest["asset"] = json!({"version": "2.0"});
         rest["accessors"] = json!(self.accessors);
         rest["bufferViews"] = json!(self.views);
@@ -84,11 +91,11 @@ impl Builder {
         rest["bufferViews"] = json!(self.views);
         rest["buffers"] = json!([{"byteLength": self.bin.len()}]);
         let mut text = serde_json::to_vec(&rest).unwrap();
-        while text.len() % 4 != 0 {
+        while !text.len().is_multiple_of(4) {
             text.push(b' ');
         }
         let mut bin = self.bin.clone();
-        while bin.len() % 4 != 0 {
+        while !bin.len().is_multiple_of(4) {
             bin.push(0);
         }
         let mut out = b"glTF".to_vec();
@@ -210,8 +217,9 @@ fn step_rotation_holds_the_previous_key() {
 
 #[test]
 fn linear_and_cubic_translation_match_closed_form() {
-    let lin = open_bytes(&one_joint("translation", "LINEAR", &[0.0, 2.0], &[0.0, 0.0, 0.0, 4.0, 2.0, 0.0], "VEC3"), None)
-        .unwrap();
+    let lin =
+        open_bytes(&one_joint("translation", "LINEAR", &[0.0, 2.0], &[0.0, 0.0, 0.0, 4.0, 2.0, 0.0], "VEC3"), None)
+            .unwrap();
     let want: Vec<_> = bind_positions().iter().map(|p| p + Vector3::new(1.5, 0.75, 0.0)).collect();
     assert_close(&at(&lin, 0.75), &want, 1e-6, "linear translation");
 
@@ -237,7 +245,8 @@ fn cubic_rotation_is_normalised() {
     let vals: Vec<f32> = [z, z_quat(0.0), z, z, z_quat(FRAC_PI_2), z].concat();
     let c = open_bytes(&one_joint("rotation", "CUBICSPLINE", &[0.0, 1.0], &vals, "VEC4"), None).unwrap();
     let s = 3.0 * 0.25 - 2.0 * 0.125; // smoothstep(0.5) = 0.5
-    let (q0, q1) = (Vector4::new(0.0, 0.0, 0.0, 1.0), Vector4::new(0.0, 0.0, (FRAC_PI_2 / 2.0).sin(), (FRAC_PI_2 / 2.0).cos()));
+    let (q0, q1) =
+        (Vector4::new(0.0, 0.0, 0.0, 1.0), Vector4::new(0.0, 0.0, (FRAC_PI_2 / 2.0).sin(), (FRAC_PI_2 / 2.0).cos()));
     let q = (q0 * (1.0 - s) + q1 * s).normalize();
     let r = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q[3], q[0], q[1], q[2]));
     let want: Vec<_> = bind_positions().iter().map(|p| r * p).collect();
@@ -280,10 +289,8 @@ fn two_joint_chain_bends_the_far_half() {
         let r = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), FRAC_PI_2 * t);
         // The tip joint's bind global position: the root's (0, 1, 0) plus its own (1, 0, 0).
         let pivot = Vector3::new(1.0, 1.0, 0.0);
-        let want: Vec<_> = bind_positions()
-            .iter()
-            .map(|p| if p.x >= 1.0 { pivot + r * (p - pivot) } else { *p })
-            .collect();
+        let want: Vec<_> =
+            bind_positions().iter().map(|p| if p.x >= 1.0 { pivot + r * (p - pivot) } else { *p }).collect();
         assert_close(&at(&c, t), &want, 1e-6, &format!("two joints at t={t}"));
     }
 }
@@ -317,7 +324,12 @@ fn three_joint(rot: &[[f32; 4]; 3], weights: &[[f32; 3]]) -> Vec<u8> {
 }
 
 fn quat(v: &[f32; 4]) -> UnitQuaternion<f64> {
-    UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(f64::from(v[3]), f64::from(v[0]), f64::from(v[1]), f64::from(v[2])))
+    UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+        f64::from(v[3]),
+        f64::from(v[0]),
+        f64::from(v[1]),
+        f64::from(v[2]),
+    ))
 }
 
 proptest! {
@@ -379,7 +391,8 @@ fn welding_reconnects_seam_duplicates_and_keeps_the_mapping() {
     // A quad as two non-indexed triangles (6 vertices, 2 shared positions duplicated), plus a -0.0 that
     // must weld with +0.0.
     let mut b = Builder::default();
-    let p = b.floats(&[0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 1.0, 0.0, -0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 1.0, 0.0], "VEC3");
+    let p =
+        b.floats(&[0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 1.0, 0.0, -0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 1.0, 0.0], "VEC3");
     let t = b.floats(&[0.0, 1.0], "SCALAR");
     let v = b.floats(&[0.0, 0.0, 0.0, 0.0, 0.0, 1.0], "VEC3");
     let bytes = b.gltf(json!({
@@ -515,13 +528,15 @@ fn malformed_files_name_the_element() {
 #[test]
 fn out_of_range_indices_joints_nan_and_bad_times_are_errors() {
     let (b, good) = valid_doc();
-    let view_of = |d: &Value, acc: usize| d["bufferViews"][d["accessors"][acc]["bufferView"].as_u64().unwrap() as usize].clone();
+    let view_of =
+        |d: &Value, acc: usize| d["bufferViews"][d["accessors"][acc]["bufferView"].as_u64().unwrap() as usize].clone();
     let patch = |acc: usize, at: usize, bytes: &[u8]| {
         let mut bin = b.bin.clone();
         let off = view_of(&good, acc)["byteOffset"].as_u64().unwrap() as usize + at;
         bin[off..off + bytes.len()].copy_from_slice(bytes);
         let mut d = good.clone();
-        let uri = format!("data:application/octet-stream;base64,{}", base64::engine::general_purpose::STANDARD.encode(&bin));
+        let uri =
+            format!("data:application/octet-stream;base64,{}", base64::engine::general_purpose::STANDARD.encode(&bin));
         d["buffers"][0]["uri"] = json!(uri);
         error_of(&d, None)
     };
@@ -568,8 +583,10 @@ fn labelled_glb_round_trips_vertices_and_labels() {
     for k in 0..4 {
         let pos = at(&c, k as f64 / 3.0);
         let labels: Vec<bool> = (0..faces.len()).map(|t| (t + k) % 3 == 0).collect();
-        let colours: Vec<[u8; 3]> =
-            labels.iter().map(|&l| if l { strainmatch::render::DEFORMED } else { strainmatch::render::RIGID }).collect();
+        let colours: Vec<[u8; 3]> = labels
+            .iter()
+            .map(|&l| if l { strainmatch::render::DEFORMED } else { strainmatch::render::RIGID })
+            .collect();
         writer.push(k as f64 / 3.0, &pos, &colours);
         expected.push((pos, labels));
     }
@@ -616,7 +633,10 @@ fn fox_has_three_animations_with_the_files_durations() {
         // The file's own bounds of the sampler inputs: the duration is max(max) - min(min).
         let samplers = json["animations"][a]["samplers"].as_array().unwrap();
         let bound = |key: &str, f: fn(f64, f64) -> f64, init: f64| {
-            samplers.iter().map(|s| json["accessors"][s["input"].as_u64().unwrap() as usize][key][0].as_f64().unwrap()).fold(init, f)
+            samplers
+                .iter()
+                .map(|s| json["accessors"][s["input"].as_u64().unwrap() as usize][key][0].as_f64().unwrap())
+                .fold(init, f)
         };
         let duration = bound("max", f64::max, f64::NEG_INFINITY) - bound("min", f64::min, f64::INFINITY);
         assert!((c.clip.duration() - duration).abs() < 1e-6, "{name}: {} vs {duration}", c.clip.duration());
@@ -656,10 +676,18 @@ fn fox_frame_zero_is_the_bind_pose_moved_by_the_first_keyframe() {
             let reader = ch.reader(get);
             let node = ch.target().node().index();
             match reader.read_outputs().unwrap() {
-                gltf::animation::util::ReadOutputs::Translations(mut it) => locals[node].0 = Vector3::from(it.next().unwrap()).cast(),
-                gltf::animation::util::ReadOutputs::Rotations(r) => locals[node].1 = quat(&r.into_f32().next().unwrap()),
-                gltf::animation::util::ReadOutputs::Scales(mut it) => locals[node].2 = Vector3::from(it.next().unwrap()).cast(),
-                gltf::animation::util::ReadOutputs::MorphTargetWeights(_) => unreachable!("the Fox has no morph targets"),
+                gltf::animation::util::ReadOutputs::Translations(mut it) => {
+                    locals[node].0 = Vector3::from(it.next().unwrap()).cast()
+                }
+                gltf::animation::util::ReadOutputs::Rotations(r) => {
+                    locals[node].1 = quat(&r.into_f32().next().unwrap())
+                }
+                gltf::animation::util::ReadOutputs::Scales(mut it) => {
+                    locals[node].2 = Vector3::from(it.next().unwrap()).cast()
+                }
+                gltf::animation::util::ReadOutputs::MorphTargetWeights(_) => {
+                    unreachable!("the Fox has no morph targets")
+                }
             }
         }
         let local = |i: usize| {
@@ -696,7 +724,9 @@ fn fox_frame_zero_is_the_bind_pose_moved_by_the_first_keyframe() {
             .map(|(p, (j, w))| {
                 let h = Vector4::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]), 1.0);
                 let sum: f64 = w.iter().map(|&x| f64::from(x)).sum();
-                let q = (0..4).map(|k| joints[j[k] as usize] * h * (f64::from(w[k]) / sum)).fold(Vector4::zeros(), |a, b| a + b);
+                let q = (0..4)
+                    .map(|k| joints[j[k] as usize] * h * (f64::from(w[k]) / sum))
+                    .fold(Vector4::zeros(), |a, b| a + b);
                 Vector3::new(q.x, q.y, q.z)
             })
             .collect();
@@ -707,10 +737,15 @@ fn fox_frame_zero_is_the_bind_pose_moved_by_the_first_keyframe() {
         let weld = c.scene.weld_map();
         assert_eq!(weld.len(), reference.len());
         // Welding by position: as many vertices as distinct bind positions (-0 taken as +0).
-        let distinct: std::collections::HashSet<[u32; 3]> = positions.iter().map(|p| p.map(|x| (x + 0.0).to_bits())).collect();
+        let distinct: std::collections::HashSet<[u32; 3]> =
+            positions.iter().map(|p| p.map(|x| (x + 0.0).to_bits())).collect();
         assert_eq!(c.scene.vertex_count(), distinct.len(), "{name}: welded vertex count");
         for (raw, &w) in weld.iter().enumerate() {
-            assert_eq!(positions[raw], positions[c.scene.weld_map().iter().position(|&x| x == w).unwrap()], "{name}: weld of {raw}");
+            assert_eq!(
+                positions[raw],
+                positions[c.scene.weld_map().iter().position(|&x| x == w).unwrap()],
+                "{name}: weld of {raw}"
+            );
         }
         let scale = reference.iter().map(|p| p.norm()).fold(0.0, f64::max);
         for (raw, &w) in weld.iter().enumerate() {

@@ -167,8 +167,10 @@ impl Scene {
             let bad = seen.iter().position(|s| !s).unwrap_or(0);
             return Err(asset.error(format!("nodes[{bad}]"), "lies on a cycle of the node hierarchy"));
         }
-        let names = doc.nodes().map(|nd| nd.name().map_or_else(|| format!("node{}", nd.index()), str::to_owned)).collect();
-        let mut rest = Pose { locals: doc.nodes().map(|nd| trs_of(nd.transform())).collect(), weights: vec![Vec::new(); n] };
+        let names =
+            doc.nodes().map(|nd| nd.name().map_or_else(|| format!("node{}", nd.index()), str::to_owned)).collect();
+        let mut rest =
+            Pose { locals: doc.nodes().map(|nd| trs_of(nd.transform())).collect(), weights: vec![Vec::new(); n] };
 
         let mut skins = Vec::new();
         for skin in doc.skins() {
@@ -236,7 +238,9 @@ impl Scene {
                 let tris: fn(&[usize]) -> Vec<[usize; 3]> = match prim.mode() {
                     Mode::Triangles => |c| c.chunks_exact(3).map(|t| [t[0], t[1], t[2]]).collect(),
                     Mode::TriangleStrip => |c| {
-                        (2..c.len()).map(|k| if k % 2 == 0 { [c[k - 2], c[k - 1], c[k]] } else { [c[k - 1], c[k - 2], c[k]] }).collect()
+                        (2..c.len())
+                            .map(|k| if k % 2 == 0 { [c[k - 2], c[k - 1], c[k]] } else { [c[k - 1], c[k - 2], c[k]] })
+                            .collect()
                     },
                     Mode::TriangleFan => |c| (2..c.len()).map(|k| [c[0], c[k - 1], c[k]]).collect(),
                     other => {
@@ -258,8 +262,11 @@ impl Scene {
                     let deltas = match target.positions() {
                         Some(acc) => {
                             let what = format!("{el}.targets[{k}].POSITION");
-                            let d: Vec<Vector3<f64>> =
-                                asset.reals(&acc, 3, &what)?.chunks_exact(3).map(|p| Vector3::new(p[0], p[1], p[2])).collect();
+                            let d: Vec<Vector3<f64>> = asset
+                                .reals(&acc, 3, &what)?
+                                .chunks_exact(3)
+                                .map(|p| Vector3::new(p[0], p[1], p[2]))
+                                .collect();
                             if d.len() != count {
                                 return Err(asset.error(what, format!("{} deltas for {count} vertices", d.len())));
                             }
@@ -458,7 +465,11 @@ fn skin_influences(
                 if joints.len() != 4 * count || weights.len() != 4 * count {
                     return Err(asset.error(
                         format!("{el}.attributes.JOINTS_{set}"),
-                        format!("JOINTS/WEIGHTS hold {} and {} elements for {count} vertices", joints.len() / 4, weights.len() / 4),
+                        format!(
+                            "JOINTS/WEIGHTS hold {} and {} elements for {count} vertices",
+                            joints.len() / 4,
+                            weights.len() / 4
+                        ),
                     ));
                 }
                 sets.push((joints, weights));
@@ -474,7 +485,9 @@ fn skin_influences(
         }
     }
     if sets.is_empty() {
-        return Err(asset.error(el, "a skin without weights: the node has a skin but the primitive has no JOINTS_0/WEIGHTS_0"));
+        return Err(
+            asset.error(el, "a skin without weights: the node has a skin but the primitive has no JOINTS_0/WEIGHTS_0")
+        );
     }
     let k = 4 * sets.len();
     let mut out = Vec::with_capacity(k * count);
@@ -484,7 +497,9 @@ fn skin_influences(
             for c in 0..4 {
                 let (j, w) = (joints[4 * v + c], weights[4 * v + c]);
                 if w < 0.0 {
-                    return Err(asset.error(format!("{el}.attributes.WEIGHTS"), format!("vertex {v} has negative weight {w}")));
+                    return Err(
+                        asset.error(format!("{el}.attributes.WEIGHTS"), format!("vertex {v} has negative weight {w}"))
+                    );
                 }
                 if w > 0.0 && j as usize >= joint_count {
                     return Err(asset.error(
@@ -497,7 +512,9 @@ fn skin_influences(
         }
         let sum: f64 = out[start..].iter().map(|x| x.1).sum();
         if sum <= 0.0 {
-            return Err(asset.error(format!("{el}.attributes.WEIGHTS_0"), format!("vertex {v} has no weight (all zero)")));
+            return Err(
+                asset.error(format!("{el}.attributes.WEIGHTS_0"), format!("vertex {v} has no weight (all zero)"))
+            );
         }
         out[start..].iter_mut().for_each(|x| x.1 /= sum);
     }
@@ -539,7 +556,15 @@ pub struct Clip {
 
 /// Samples keyframes at time `t` into `out` (`width` values): clamped to the first and last key outside
 /// them; `rotation` renormalises the quaternion (x, y, z, w) and slerps for LINEAR.
-pub fn sample(interpolation: Interpolation, times: &[f64], values: &[f64], width: usize, t: f64, rotation: bool, out: &mut [f64]) {
+pub fn sample(
+    interpolation: Interpolation,
+    times: &[f64],
+    values: &[f64],
+    width: usize,
+    t: f64,
+    rotation: bool,
+    out: &mut [f64],
+) {
     let cubic = interpolation == Interpolation::CubicSpline;
     let value = |k: usize| -> &[f64] {
         let at = if cubic { (3 * k + 1) * width } else { k * width };
@@ -570,11 +595,13 @@ pub fn sample(interpolation: Interpolation, times: &[f64], values: &[f64], width
             }
             Interpolation::CubicSpline => {
                 let (u2, u3) = (u * u, u * u * u);
-                let (h00, h10, h01, h11) = (2.0 * u3 - 3.0 * u2 + 1.0, u3 - 2.0 * u2 + u, -2.0 * u3 + 3.0 * u2, u3 - u2);
+                let (h00, h10, h01, h11) =
+                    (2.0 * u3 - 3.0 * u2 + 1.0, u3 - 2.0 * u2 + u, -2.0 * u3 + 3.0 * u2, u3 - u2);
                 let out_tangent = &values[(3 * k0 + 2) * width..(3 * k0 + 3) * width];
                 let in_tangent = &values[(3 * k1) * width..(3 * k1 + 1) * width];
                 for c in 0..width {
-                    out[c] = h00 * value(k0)[c] + h10 * dt * out_tangent[c] + h01 * value(k1)[c] + h11 * dt * in_tangent[c];
+                    out[c] =
+                        h00 * value(k0)[c] + h10 * dt * out_tangent[c] + h01 * value(k1)[c] + h11 * dt * in_tangent[c];
                 }
             }
             Interpolation::Step => unreachable!("handled above"),
@@ -610,7 +637,10 @@ impl Clip {
                 Property::MorphTargetWeights => {
                     let w = scene.rest.weights[node].len();
                     if w == 0 {
-                        return Err(asset.error(el, format!("animates the weights of nodes[{node}], which has no morph targets in the scene")));
+                        return Err(asset.error(
+                            el,
+                            format!("animates the weights of nodes[{node}], which has no morph targets in the scene"),
+                        ));
                     }
                     w
                 }
@@ -618,7 +648,9 @@ impl Clip {
             if matches!(property, Property::Translation | Property::Rotation | Property::Scale)
                 && matches!(scene.rest.locals[node], Local::Matrix(_))
             {
-                return Err(asset.error(el, format!("animates nodes[{node}], which has a matrix; animated nodes must use TRS")));
+                return Err(
+                    asset.error(el, format!("animates nodes[{node}], which has a matrix; animated nodes must use TRS"))
+                );
             }
             let interpolation = match sampler.interpolation() {
                 gltf::animation::Interpolation::Linear => Interpolation::Linear,
@@ -725,7 +757,11 @@ impl Character {
                     "animations",
                     format!(
                         "{}; name one as FILE#ANIMATION or with --animation",
-                        if names.is_empty() { "the file has no animation".to_owned() } else { format!("several animations: {}", names.join(", ")) }
+                        if names.is_empty() {
+                            "the file has no animation".to_owned()
+                        } else {
+                            format!("several animations: {}", names.join(", "))
+                        }
                     ),
                 ));
             }

@@ -1,6 +1,6 @@
 //! glTF 2.0 recordings: a `.gltf` (embedded base64 or external buffers) or `.glb` file whose skinned or
 //! morphed mesh, driven by one named animation, is a deforming triangle mesh; and the labelled `.glb` that
-//! `segment --gltf-out` writes ([`write`]).
+//! `segment --gltf-out` writes ([`mod@write`]).
 //!
 //! This module owns loading the file (the `gltf` crate parses and validates the JSON; buffers and
 //! accessors are read here, with bounds checks, so that every error names its element, e.g.
@@ -43,9 +43,11 @@ impl From<GltfError> for crate::io::ReadError {
 
 /// Whether `path` names a glTF file (`.gltf` or `.glb`, any case), ignoring a `#ANIMATION` suffix.
 pub fn is_gltf_path(path: &Path) -> bool {
-    split_animation(path).0.extension().and_then(|e| e.to_str()).is_some_and(|e| {
-        e.eq_ignore_ascii_case("gltf") || e.eq_ignore_ascii_case("glb")
-    })
+    split_animation(path)
+        .0
+        .extension()
+        .and_then(|e| e.to_str())
+        .is_some_and(|e| e.eq_ignore_ascii_case("gltf") || e.eq_ignore_ascii_case("glb"))
 }
 
 /// Splits `FILE.gltf#ANIMATION` into the file and the animation name (`None` without `#`). A `#` is only
@@ -85,7 +87,11 @@ impl Asset {
     /// Reads and validates `path` (`.gltf` or `.glb`); external buffers are resolved beside it.
     pub fn open(path: &Path) -> Result<Self, GltfError> {
         let origin = path.display().to_string();
-        let bytes = read_limited(path).map_err(|reason| GltfError { origin: origin.clone(), element: String::new(), reason })?;
+        let bytes = read_limited(path).map_err(|reason| GltfError {
+            origin: origin.clone(),
+            element: String::new(),
+            reason,
+        })?;
         Self::from_bytes(&bytes, path.parent(), &origin)
     }
 
@@ -116,10 +122,7 @@ impl Asset {
                 gltf::buffer::Source::Uri(uri) => load_uri(uri, base).map_err(|r| err(element.clone(), r))?,
             };
             if data.len() < buffer.length() {
-                return Err(err(
-                    element,
-                    format!("declares {} bytes but holds {}", buffer.length(), data.len()),
-                ));
+                return Err(err(element, format!("declares {} bytes but holds {}", buffer.length(), data.len())));
             }
             buffers.push(data);
         }
@@ -157,7 +160,10 @@ impl Asset {
         }
         let normalized = accessor.normalized();
         if accessor.data_type() != DataType::F32 && !normalized {
-            return Err(self.error(element, format!("has component type {:?}; expected float or normalised integers", accessor.data_type())));
+            return Err(self.error(
+                element,
+                format!("has component type {:?}; expected float or normalised integers", accessor.data_type()),
+            ));
         }
         let values = self.components(accessor, &element)?;
         let out: Vec<f64> = values.into_iter().map(|v| v.normalise(normalized)).collect();
@@ -171,10 +177,13 @@ impl Asset {
     pub(crate) fn uints(&self, accessor: &gltf::Accessor, width: usize, what: &str) -> Result<Vec<u32>, GltfError> {
         let element = format!("accessors[{}] ({what})", accessor.index());
         if accessor.dimensions().multiplicity() != width {
-            return Err(self.error(element, format!("has type {:?}, expected {width} component(s)", accessor.dimensions())));
+            return Err(
+                self.error(element, format!("has type {:?}, expected {width} component(s)", accessor.dimensions()))
+            );
         }
         if !matches!(accessor.data_type(), DataType::U8 | DataType::U16 | DataType::U32) || accessor.normalized() {
-            return Err(self.error(element, format!("has component type {:?}; expected unsigned integers", accessor.data_type())));
+            return Err(self
+                .error(element, format!("has component type {:?}; expected unsigned integers", accessor.data_type())));
         }
         Ok(self.components(accessor, &element)?.into_iter().map(|c| c.raw as u32).collect())
     }
@@ -197,7 +206,10 @@ impl Asset {
             let elem = size * width;
             let stride = view.stride().unwrap_or(elem);
             if stride < elem {
-                return Err(self.error(format!("bufferViews[{}]", view.index()), format!("byteStride {stride} is smaller than an element ({elem} bytes)")));
+                return Err(self.error(
+                    format!("bufferViews[{}]", view.index()),
+                    format!("byteStride {stride} is smaller than an element ({elem} bytes)"),
+                ));
             }
             let start = accessor.offset();
             if count > 0 {
@@ -209,7 +221,11 @@ impl Asset {
                 if end > data.len() {
                     return Err(self.error(
                         element,
-                        format!("reads bytes {start}..{end} of bufferViews[{}], which holds {}", view.index(), data.len()),
+                        format!(
+                            "reads bytes {start}..{end} of bufferViews[{}], which holds {}",
+                            view.index(),
+                            data.len()
+                        ),
                     ));
                 }
             }
@@ -244,7 +260,9 @@ impl Asset {
                 let at = idx.offset() + k * idx_kind.size();
                 let target = Component::read(&idx_data[at..at + idx_kind.size()], idx_kind).raw as usize;
                 if target >= count {
-                    return Err(self.error(sparse_el, format!("index {target} at entry {k} is out of range (count {count})")));
+                    return Err(
+                        self.error(sparse_el, format!("index {target} at entry {k} is out of range (count {count})"))
+                    );
                 }
                 for c in 0..width {
                     let at = sparse.values().offset() + (k * width + c) * size;
@@ -285,7 +303,10 @@ fn check_unvalidated(document: &gltf::Document) -> Result<(), (String, String)> 
             let targets = prim.targets.iter().flatten().flat_map(|t| [t.positions, t.normals, t.tangents]).flatten();
             let all = prim.attributes.values().copied().chain(prim.indices).chain(targets);
             if let Some(bad) = all.map(|i| i.value()).find(|&i| i >= root.accessors.len()) {
-                return Err((format!("meshes[{m}].primitives[{p}]"), format!("refers to accessor {bad}, which does not exist")));
+                return Err((
+                    format!("meshes[{m}].primitives[{p}]"),
+                    format!("refers to accessor {bad}, which does not exist"),
+                ));
             }
         }
     }
@@ -296,10 +317,7 @@ fn check_unvalidated(document: &gltf::Document) -> Result<(), (String, String)> 
                 return Err((format!("{el}.target.node"), format!("node {} does not exist", ch.target.node.value())));
             }
             if matches!(ch.target.path, Checked::Invalid) {
-                return Err((
-                    format!("{el}.target.path"),
-                    "expected translation, rotation, scale or weights".into(),
-                ));
+                return Err((format!("{el}.target.path"), "expected translation, rotation, scale or weights".into()));
             }
         }
     }

@@ -33,11 +33,18 @@ pub struct LabelledGlb {
 impl LabelledGlb {
     /// A writer for frames of the mesh `faces`.
     pub fn new(faces: &[[u32; 3]]) -> Self {
-        Self { faces: faces.to_vec(), times: Vec::new(), bin: Vec::new(), views: Vec::new(), accessors: Vec::new(), frames: Vec::new() }
+        Self {
+            faces: faces.to_vec(),
+            times: Vec::new(),
+            bin: Vec::new(),
+            views: Vec::new(),
+            accessors: Vec::new(),
+            frames: Vec::new(),
+        }
     }
 
     fn view(&mut self, bytes: &[u8]) -> usize {
-        while self.bin.len() % 4 != 0 {
+        while !self.bin.len().is_multiple_of(4) {
             self.bin.push(0);
         }
         self.views.push(json!({"buffer": 0, "byteOffset": self.bin.len(), "byteLength": bytes.len()}));
@@ -118,7 +125,7 @@ impl LabelledGlb {
                 channels.push(json!({"sampler": f, "target": {"node": f + 1, "path": "scale"}}));
             }
         }
-        while self.bin.len() % 4 != 0 {
+        while !self.bin.len().is_multiple_of(4) {
             self.bin.push(0);
         }
         let mut doc = json!({
@@ -135,7 +142,7 @@ impl LabelledGlb {
             doc["animations"] = json!([{"name": "labels", "channels": channels, "samplers": samplers}]);
         }
         let mut text = serde_json::to_vec(&doc).map_err(std::io::Error::other)?;
-        while text.len() % 4 != 0 {
+        while !text.len().is_multiple_of(4) {
             text.push(b' ');
         }
         let total = 12 + 8 + text.len() + 8 + self.bin.len();
@@ -191,10 +198,11 @@ pub fn read_labelled(bytes: &[u8], origin: &str) -> Result<Vec<LabelledFrame>, G
         let col = prim.get(&gltf::mesh::Semantic::Colors(0)).ok_or_else(|| asset.error(el.clone(), "no COLOR_0"))?;
         let p = asset.reals(&pos, 3, "POSITION")?;
         let c = asset.reals(&col, 4, "COLOR_0")?;
-        if p.len() % 9 != 0 || c.len() / 4 != p.len() / 3 {
+        if !p.len().is_multiple_of(9) || c.len() / 4 != p.len() / 3 {
             return Err(asset.error(el, "POSITION and COLOR_0 do not make whole triangles"));
         }
-        let triangles = p.chunks_exact(9).map(|t| [[t[0], t[1], t[2]], [t[3], t[4], t[5]], [t[6], t[7], t[8]]]).collect();
+        let triangles =
+            p.chunks_exact(9).map(|t| [[t[0], t[1], t[2]], [t[3], t[4], t[5]], [t[6], t[7], t[8]]]).collect();
         let to_u8 = |x: f64| (x * 255.0).round().clamp(0.0, 255.0) as u8;
         let colours = c.chunks_exact(12).map(|t| [to_u8(t[0]), to_u8(t[1]), to_u8(t[2])]).collect();
         frames.push(LabelledFrame { time: shown_at[node.index()], triangles, colours });

@@ -99,7 +99,9 @@ pub enum RetargetError {
         reason: String,
     },
     /// No glTF joint found a BVH joint.
-    #[error("no glTF joint matches a BVH joint by name; give a --map FILE (lines `GLTF_JOINT BVH_JOINT`). glTF joints: {gltf}; BVH joints: {bvh}")]
+    #[error(
+        "no glTF joint matches a BVH joint by name; give a --map FILE (lines `GLTF_JOINT BVH_JOINT`). glTF joints: {gltf}; BVH joints: {bvh}"
+    )]
     NothingMapped {
         /// glTF joint names.
         gltf: String,
@@ -177,9 +179,11 @@ impl JointMap {
             }
             let norm = normalise_joint_name(&names[g]);
             let canon = canonical(&names[g]);
-            let found = (0..bvh.joints.len())
-                .find(|&b| !used[b] && bvh_norm[b] == norm)
-                .or_else(|| canon.as_ref().and_then(|c| (0..bvh.joints.len()).find(|&b| !used[b] && bvh_canon[b].as_ref() == Some(c))));
+            let found = (0..bvh.joints.len()).find(|&b| !used[b] && bvh_norm[b] == norm).or_else(|| {
+                canon
+                    .as_ref()
+                    .and_then(|c| (0..bvh.joints.len()).find(|&b| !used[b] && bvh_canon[b].as_ref() == Some(c)))
+            });
             if let Some(b) = found {
                 chosen.insert(g, b);
                 used[b] = true;
@@ -224,7 +228,8 @@ impl Retarget {
     pub fn new(scene: &Scene, bvh: &Bvh, map: JointMap) -> Self {
         let rest = scene.rest_pose();
         let globals = scene.globals(rest);
-        let rest_world: Vec<_> = globals.iter().map(|g| rotation_of(&g.fixed_view::<3, 3>(0, 0).into_owned())).collect();
+        let rest_world: Vec<_> =
+            globals.iter().map(|g| rotation_of(&g.fixed_view::<3, 3>(0, 0).into_owned())).collect();
         let hips = map
             .pairs
             .iter()
