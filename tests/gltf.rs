@@ -800,3 +800,26 @@ fn eval_discovers_one_sequence_per_gltf_animation() {
     assert_eq!(names, ["bar#move", "bar#other"]);
     assert!(found.iter().all(|s| s.class == "bend"));
 }
+
+/// A sparse accessor without a buffer view (zeros with substitutions), as exporters write morph targets.
+#[test]
+fn sparse_morph_target_deltas() {
+    let mut b = Builder::default();
+    let p = b.floats(&[0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0], "VEC3");
+    let idx = b.view(&2u16.to_le_bytes());
+    let vals = b.view(&[0f32, 0.0, -1.0].iter().flat_map(|v| v.to_le_bytes()).collect::<Vec<u8>>());
+    b.accessors.push(json!({"componentType": 5126, "count": 3, "type": "VEC3",
+        "sparse": {"count": 1, "indices": {"bufferView": idx, "componentType": 5123}, "values": {"bufferView": vals}}}));
+    let d = b.accessors.len() - 1;
+    let t = b.floats(&[0.0], "SCALAR");
+    let v = b.floats(&[0.5], "SCALAR");
+    let bytes = b.gltf(json!({
+        "nodes": [{"mesh": 0}],
+        "meshes": [{"primitives": [{"attributes": {"POSITION": p}, "targets": [{"POSITION": d}]}]}],
+        "animations": [{"channels": [{"sampler": 0, "target": {"node": 0, "path": "weights"}}],
+                        "samplers": [{"input": t, "output": v, "interpolation": "STEP"}]}],
+    }));
+    let c = open_bytes(&bytes, None).unwrap();
+    let want = [Vector3::new(0.0, 0.0, 0.0), Vector3::new(1.0, 0.0, 0.0), Vector3::new(0.0, 1.0, -0.5)];
+    assert_close(&at(&c, 0.0), &want, 1e-12, "sparse morph");
+}
