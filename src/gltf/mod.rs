@@ -362,12 +362,17 @@ pub(crate) fn animation_name(a: &gltf::Animation) -> String {
     a.name().map_or_else(|| format!("animation{}", a.index()), str::to_owned)
 }
 
+/// A regular file's bytes ([`crate::io::read_regular_file`]: no FIFO or device is read), refused above
+/// [`MAX_FILE_BYTES`].
 fn read_limited(path: &Path) -> Result<Vec<u8>, String> {
     let meta = std::fs::metadata(path).map_err(|e| e.to_string())?;
     if meta.len() > MAX_FILE_BYTES {
         return Err(format!("{} bytes is more than the {MAX_FILE_BYTES} this reader accepts", meta.len()));
     }
-    std::fs::read(path).map_err(|e| e.to_string())
+    crate::io::read_regular_file(path).map_err(|e| match e {
+        crate::io::ReadError::Content { reason, .. } | crate::io::ReadError::Io { reason, .. } => reason,
+        other => other.to_string(),
+    })
 }
 
 /// A buffer's bytes from a `data:` URI (base64) or a relative file beside the glTF file.
