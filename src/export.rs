@@ -52,6 +52,8 @@ pub struct SegmentOutputs {
     pub ply_dir: Option<PathBuf>,
     /// Each key-frame graph as Graphviz DOT, into this directory.
     pub dot_dir: Option<PathBuf>,
+    /// The recording as a labelled GLB (faces coloured per frame; an existing file is not replaced).
+    pub gltf: Option<PathBuf>,
 }
 
 impl SegmentOutputs {
@@ -59,8 +61,8 @@ impl SegmentOutputs {
     pub fn keep(&self) -> crate::batch::Keep {
         crate::batch::Keep {
             strain: self.strain.is_some(),
-            labels: self.labels.is_some() || self.image.is_some() || self.ply_dir.is_some(),
-            st: self.st.is_some() || self.image.is_some() || self.ply_dir.is_some(),
+            labels: self.labels.is_some() || self.image.is_some() || self.ply_dir.is_some() || self.gltf.is_some(),
+            st: self.st.is_some() || self.image.is_some() || self.ply_dir.is_some() || self.gltf.is_some(),
         }
     }
 
@@ -83,6 +85,9 @@ impl SegmentOutputs {
         }
         if let Some(dir) = &self.ply_dir {
             write_coloured_plys(seq, dir, config, run)?;
+        }
+        if let Some(path) = &self.gltf {
+            write_labelled_glb(seq, path, config, run)?;
         }
         if let Some(dir) = &self.dot_dir {
             std::fs::create_dir_all(dir).map_err(io(dir))?;
@@ -114,6 +119,28 @@ pub fn write_coloured_plys(seq: &Path, dir: &Path, config: &Config, run: &Sequen
             .and_then(|()| w.flush())
             .map_err(io(&path))?;
     }
+    Ok(())
+}
+
+/// Re-reads the recording and writes it as a labelled GLB (refusing to replace an existing file).
+pub fn write_labelled_glb(seq: &Path, out: &Path, config: &Config, run: &SequenceRun) -> Result<(), ExportError> {
+    let mut source = ReplaySource::open(seq, &config.input, None)?;
+    let faces = run.topology.faces();
+    let mut glb = crate::gltf::write::LabelledGlb::new(faces);
+    let mut colours = vec![[0u8; 3]; faces.len()];
+    while let Some(item) = source.next_item() {
+        let SourceItem::Frame(frame) = item else { continue };
+        let Ok(row) = run.frames.binary_search(&frame.index) else { continue };
+        for (t, c) in colours.iter_mut().enumerate() {
+            *c = render::category(run.labels[row][t], run.st[row][t]);
+        }
+        glb.push(frame.time, &frame.positions, &colours);
+    }
+    let file = std::fs::OpenOptions::new().write(true).create_new(true).open(out).map_err(|source| {
+        ExportError::Io { path: format!("{} (an existing file is not replaced)", out.display()), source }
+    })?;
+    let mut w = std::io::BufWriter::new(file);
+    glb.finish(&mut w).and_then(|()| w.flush()).map_err(io(out))?;
     Ok(())
 }
 

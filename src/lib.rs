@@ -20,6 +20,7 @@ pub mod demo;
 pub mod eval;
 pub mod events;
 pub mod export;
+pub mod gltf;
 pub mod graph;
 pub mod io;
 pub mod labels;
