@@ -7,7 +7,6 @@
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::align::similarity::{align_symbols, self_score, similarity_matrix};
@@ -63,6 +62,9 @@ pub enum BatchError {
     /// Alignment failed.
     #[error(transparent)]
     Align(#[from] AlignError),
+    /// The cluster failed, or another worker's item failed (its message).
+    #[error(transparent)]
+    Cluster(#[from] crate::cluster::ClusterError),
 }
 
 /// What to keep of a segmented sequence besides its events.
@@ -76,8 +78,8 @@ pub struct Keep {
     pub st: bool,
 }
 
-/// A segmented sequence.
-#[derive(Debug, Clone)]
+/// A segmented sequence (serialisable: a cluster's workers exchange them).
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct SequenceRun {
     /// Name (the folder or file name).
     pub name: String,
@@ -315,14 +317,13 @@ pub fn segment_all(
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<Vec<SequenceRun>, BatchError> {
     let done = AtomicUsize::new(0);
-    paths
-        .par_iter()
-        .map(|p| {
-            let run = segment_sequence(p, config, Keep::default(), &mut |_, _| {});
-            progress(done.fetch_add(1, Ordering::Relaxed) + 1, paths.len());
-            run
-        })
-        .collect()
+    crate::cluster::map_results(paths.len(), |i| {
+        let run = segment_sequence(&paths[i], config, Keep::default(), &mut |_, _| {});
+        progress(done.fetch_add(1, Ordering::Relaxed) + 1, paths.len());
+        run
+    })
+    .into_iter()
+    .collect()
 }
 
 /// Trains one codebook over the key frames of `runs` (the `library` mode).
@@ -336,7 +337,7 @@ pub fn build_codebook(
 }
 
 /// One aligned pair of key frames, as frames and times of both sequences.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
 pub struct AlignedKeyFrames {
     /// Frame index in the first sequence.
     pub a_frame: u64,
@@ -349,7 +350,7 @@ pub struct AlignedKeyFrames {
 }
 
 /// One pair of the similarity matrix, explained.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
 pub struct PairReport {
     /// First sequence (index).
     pub a: usize,
@@ -429,27 +430,27 @@ pub fn similarity(runs: &[SequenceRun], config: &Config) -> Result<SimilarityRep
     if config.codebook.mode == CodebookMode::Pairwise {
         let training: Vec<TrainingSequence> = runs.iter().map(training_sequence).collect();
         let index: Vec<(usize, usize)> = (0..n).flat_map(|a| (a + 1..n).map(move |b| (a, b))).collect();
-        let pairs: Vec<PairReport> = index
-            .par_iter()
-            .map(|&(a, b)| -> Result<PairReport, BatchError> {
-                let cb = train_pair(&training[a], &training[b], &config.ged, &config.codebook)?;
-                let scoring = Scoring::from_settings(&cb.centres, &config.alignment)?;
-                let (ra, rb) = (&cb.references[0], &cb.references[1]);
-                let (sa, sb) = (reference_symbols(ra, embeddings), reference_symbols(rb, embeddings));
-                let al = align_symbols(&sa, &sb, &scoring);
-                let (da, db) = (self_score(&sa, &scoring), self_score(&sb, &scoring));
-                let rho = normalisation(config).rho(al.score, da, sa.len(), db, sb.len());
-                Ok(PairReport {
-                    a,
-                    b,
-                    delta: al.score,
-                    rho,
-                    gaps: al.gaps,
-                    aligned: aligned_frames(&al, ra, rb),
-                    d: Some(cb.d.clone()),
-                })
+        let pairs: Vec<PairReport> = crate::cluster::map_results(index.len(), |i| -> Result<PairReport, BatchError> {
+            let (a, b) = index[i];
+            let cb = train_pair(&training[a], &training[b], &config.ged, &config.codebook)?;
+            let scoring = Scoring::from_settings(&cb.centres, &config.alignment)?;
+            let (ra, rb) = (&cb.references[0], &cb.references[1]);
+            let (sa, sb) = (reference_symbols(ra, embeddings), reference_symbols(rb, embeddings));
+            let al = align_symbols(&sa, &sb, &scoring);
+            let (da, db) = (self_score(&sa, &scoring), self_score(&sb, &scoring));
+            let rho = normalisation(config).rho(al.score, da, sa.len(), db, sb.len());
+            Ok(PairReport {
+                a,
+                b,
+                delta: al.score,
+                rho,
+                gaps: al.gaps,
+                aligned: aligned_frames(&al, ra, rb),
+                d: Some(cb.d.clone()),
             })
-            .collect::<Result<_, _>>()?;
+        })
+        .into_iter()
+        .collect::<Result<_, _>>()?;
         let mut rho = vec![vec![0.0; n]; n];
         let mut delta = vec![vec![0.0; n]; n];
         for (i, t) in training.iter().enumerate() {

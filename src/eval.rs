@@ -19,7 +19,6 @@ use std::time::Instant;
 
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::align::similarity::similarity_matrix;
@@ -545,14 +544,13 @@ pub fn evaluate(
         // Keep strain and labels for the per-triangle stages; the events are the same either way.
         let keep = Keep { strain: true, labels: true, st: false };
         let done = AtomicUsize::new(0);
-        paths
-            .par_iter()
-            .map(|p| {
-                let run = batch::segment_sequence(p, config, keep, &mut |_, _| {});
-                progress(done.fetch_add(1, Ordering::Relaxed) + 1, paths.len());
-                run
-            })
-            .collect::<Result<Vec<_>, _>>()?
+        crate::cluster::map_results(paths.len(), |i| {
+            let run = batch::segment_sequence(&paths[i], config, keep, &mut |_, _| {});
+            progress(done.fetch_add(1, Ordering::Relaxed) + 1, paths.len());
+            run
+        })
+        .into_iter()
+        .collect::<Result<Vec<_>, _>>()?
     } else {
         batch::segment_all(&paths, config, progress)?
     };

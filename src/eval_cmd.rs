@@ -13,7 +13,7 @@ use strainmatch::eval::{EvalOptions, evaluate};
 use strainmatch::render;
 
 /// Arguments of `strainmatch eval`.
-#[derive(Args)]
+#[derive(Args, Clone)]
 pub struct EvalArgs {
     /// A folder holding one folder per class, each holding sequences (directories of frames or .pc2 files).
     root: PathBuf,
@@ -39,6 +39,9 @@ pub struct EvalArgs {
     /// Override one key, e.g. --set preset=paper (repeatable).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     set: Vec<String>,
+    /// Workers, processes and host file of a cluster (docs/scaling.md).
+    #[command(flatten)]
+    pub cluster: strainmatch::cluster::ClusterArgs,
 }
 
 /// Runs `strainmatch eval`.
@@ -46,6 +49,9 @@ pub fn run(args: EvalArgs) -> Result<()> {
     let config = strainmatch::config::Config::load(args.config.as_deref(), &args.set)?;
     let options = EvalOptions { stages: args.stages, focus: args.focus.clone() };
     let report = evaluate(&args.root, &config, &options, &|_, _| {})?;
+    if !strainmatch::cluster::is_root() {
+        return Ok(()); // in a cluster, worker 0 of process 0 writes
+    }
     let text = report.to_text();
     match &args.text {
         Some(p) => fs::write(p, &text).with_context(|| format!("writing {}", p.display()))?,

@@ -14,6 +14,7 @@
 pub mod align;
 pub mod batch;
 pub mod checkpoint;
+pub mod cluster;
 pub mod codebook;
 pub mod config;
 pub mod demo;

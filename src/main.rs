@@ -16,6 +16,7 @@ use std::sync::Arc;
 use std::sync::atomic::Ordering;
 
 use strainmatch::checkpoint::{CheckpointStore, FileStore};
+use strainmatch::cluster::ClusterArgs;
 use strainmatch::codebook::Codebook;
 use strainmatch::config::Config;
 use strainmatch::events::Event;
@@ -121,7 +122,7 @@ enum LibraryCommand {
     Show(LibraryShowArgs),
 }
 
-#[derive(Args)]
+#[derive(Args, Clone)]
 struct LibraryBuildArgs {
     /// Reference recordings (directories of frames, .pc2 files, or glTF animations FILE.gltf#ANIMATION);
     /// names come from the folder or file names.
@@ -132,6 +133,8 @@ struct LibraryBuildArgs {
     out: PathBuf,
     #[command(flatten)]
     config: ConfigArgs,
+    #[command(flatten)]
+    cluster: ClusterArgs,
 }
 
 #[derive(Args)]
@@ -140,7 +143,7 @@ struct LibraryShowArgs {
     library: PathBuf,
 }
 
-#[derive(Args)]
+#[derive(Args, Clone)]
 struct SimilarityArgs {
     /// Recordings to compare.
     #[arg(required = true)]
@@ -159,6 +162,8 @@ struct SimilarityArgs {
     explain: Option<PathBuf>,
     #[command(flatten)]
     config: ConfigArgs,
+    #[command(flatten)]
+    cluster: ClusterArgs,
 }
 
 /// Options of the live commands.
@@ -590,6 +595,35 @@ fn cmd_demo(args: DemoArgs) -> Result<()> {
     Ok(())
 }
 
+/// Runs `cmd(args)` on the cluster that `cluster` describes (docs/scaling.md): every worker runs the
+/// command, the heavy loops are shared out, worker 0 of process 0 writes. One worker runs it right here.
+fn on_cluster<A, T>(cluster: &ClusterArgs, args: A, cmd: fn(A) -> Result<T>) -> Result<T>
+where
+    A: Clone + Send + Sync + 'static,
+    T: Send + 'static,
+{
+    let argv: Vec<String> = std::env::args().collect();
+    let shape = cluster.shape(strainmatch::cluster::job_digest(&argv))?;
+    if shape.is_single() {
+        return cmd(args);
+    }
+    let results = strainmatch::cluster::run(&shape, move || cmd(args.clone()))?;
+    let mut first = None;
+    for (result, t) in results {
+        eprintln!(
+            "cluster worker {} of {}: {} exchanges, {} bytes sent to other workers, {} of them to other processes",
+            t.worker,
+            shape.peers(),
+            t.exchanges,
+            t.bytes_to_workers,
+            t.bytes_to_processes
+        );
+        let value = result?;
+        first.get_or_insert(value);
+    }
+    first.context("the cluster ran no worker")
+}
+
 fn segment_with_progress(seqs: &[PathBuf], config: &Config) -> Result<Vec<strainmatch::batch::SequenceRun>> {
     let bar = progress_bar(seqs.len() as u64, "segment");
     let runs = strainmatch::batch::segment_all(seqs, config, &|done, _| bar.set_position(done as u64))?;
@@ -607,6 +641,9 @@ fn cmd_library_build(args: LibraryBuildArgs) -> Result<()> {
     };
     let codebook = strainmatch::batch::build_codebook(&runs, &config, Some(&progress))?;
     bar.finish_and_clear();
+    if !strainmatch::cluster::is_root() {
+        return Ok(()); // in a cluster, worker 0 of process 0 writes
+    }
     codebook.save(&args.out).with_context(|| format!("writing {}", args.out.display()))?;
     let t = &codebook.training;
     eprintln!(
@@ -661,6 +698,9 @@ fn cmd_similarity(args: SimilarityArgs) -> Result<()> {
     let config = Config::load(args.config.config.as_deref(), &sets)?;
     let runs = segment_with_progress(&args.seqs, &config)?;
     let report = strainmatch::batch::similarity(&runs, &config)?;
+    if !strainmatch::cluster::is_root() {
+        return Ok(()); // in a cluster, worker 0 of process 0 writes
+    }
     match &args.out {
         Some(p) => {
             fs::write(p, matrix_csv(&report.names, &report.rho)).with_context(|| format!("writing {}", p.display()))?
@@ -801,13 +841,13 @@ fn main() {
     let result = match cli.command {
         Command::Demo(a) => cmd_demo(a),
         Command::Segment(a) => cmd_segment(a),
-        Command::Library(LibraryCommand::Build(a)) => cmd_library_build(a),
+        Command::Library(LibraryCommand::Build(a)) => on_cluster(&a.cluster.clone(), a, cmd_library_build),
         Command::Library(LibraryCommand::Show(a)) => cmd_library_show(a),
-        Command::Similarity(a) => cmd_similarity(a),
+        Command::Similarity(a) => on_cluster(&a.cluster.clone(), a, cmd_similarity),
         Command::Watch(a) => cmd_watch(a),
         Command::Replay(a) => cmd_replay(a),
         Command::Synth(c) => cmd_synth(c),
-        Command::Eval(a) => eval_cmd::run(a),
+        Command::Eval(a) => on_cluster(&a.cluster.clone(), a, eval_cmd::run),
         Command::Config(a) => cmd_config(a),
     };
     if let Err(e) = result {

@@ -4,7 +4,6 @@
 //! This file owns normalisation and the batch loop; it does not build codebooks (the caller passes
 //! symbol sequences and a [`Scoring`]) and writes nothing (CSV, PNG and explain files are the CLI's).
 
-use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::sw::{Alignment, smith_waterman, smith_waterman_score};
@@ -132,17 +131,16 @@ pub fn similarity_matrix(
         scoring.check(&name, s)?;
     }
     let n = sequences.len();
-    let selfs: Vec<f64> = sequences.par_iter().map(|s| self_score(s, scoring)).collect();
+    // Across the cluster's workers inside a cluster (crate::cluster), else rayon.
+    let selfs: Vec<f64> = crate::cluster::map_indexed(n, |i| self_score(&sequences[i], scoring));
     let index: Vec<(usize, usize)> = (0..n).flat_map(|a| (a + 1..n).map(move |b| (a, b))).collect();
-    let pairs: Vec<PairAlignment> = index
-        .par_iter()
-        .map(|&(a, b)| {
-            let alignment = align_symbols(&sequences[a], &sequences[b], scoring);
-            let (la, lb) = (sequences[a].len(), sequences[b].len());
-            let rho = normalisation.rho(alignment.score, selfs[a], la, selfs[b], lb);
-            PairAlignment { a, b, delta: alignment.score, rho, alignment }
-        })
-        .collect();
+    let pairs: Vec<PairAlignment> = crate::cluster::map_indexed(index.len(), |i| {
+        let (a, b) = index[i];
+        let alignment = align_symbols(&sequences[a], &sequences[b], scoring);
+        let (la, lb) = (sequences[a].len(), sequences[b].len());
+        let rho = normalisation.rho(alignment.score, selfs[a], la, selfs[b], lb);
+        PairAlignment { a, b, delta: alignment.score, rho, alignment }
+    });
     let mut rho = vec![vec![0.0; n]; n];
     let mut delta = vec![vec![0.0; n]; n];
     for i in 0..n {

@@ -9,7 +9,6 @@ use std::collections::{BTreeSet, HashMap};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use petgraph::graph::{NodeIndex, UnGraph};
-use rayon::prelude::*;
 
 use super::{Compact, Ged};
 use crate::graph::{KeyFrameGraph, NodeKind};
@@ -215,7 +214,8 @@ impl GraphSet {
         ged.distance_compact(g, hash, &self.compacts[q], self.hashes[q]).0
     }
 
-    /// Distances of many class pairs, in parallel, in the order given; `progress` gets `(done, total)`.
+    /// Distances of many class pairs, in parallel (across the cluster's workers inside a cluster:
+    /// [`crate::cluster::map_indexed`]), in the order given; `progress` gets `(done, total)`.
     pub(crate) fn pair_distances(
         &self,
         ged: &Ged,
@@ -224,17 +224,15 @@ impl GraphSet {
     ) -> Vec<(f64, bool)> {
         let done = AtomicUsize::new(0);
         let total = pairs.len();
-        pairs
-            .par_iter()
-            .map(|&(p, q)| {
-                let r = self.class_distance(ged, p, q);
-                let k = done.fetch_add(1, Ordering::Relaxed) + 1;
-                if let Some(f) = progress {
-                    f(k, total);
-                }
-                r
-            })
-            .collect()
+        crate::cluster::map_indexed(pairs.len(), |i| {
+            let (p, q) = pairs[i];
+            let r = self.class_distance(ged, p, q);
+            let k = done.fetch_add(1, Ordering::Relaxed) + 1;
+            if let Some(f) = progress {
+                f(k, total);
+            }
+            r
+        })
     }
 }
 
