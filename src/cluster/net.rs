@@ -129,6 +129,9 @@ pub fn connect(shape: &Shape) -> Result<Vec<Option<TcpStream>>, ClusterError> {
                 Ok((mut s, from)) => {
                     s.set_nonblocking(false).ok();
                     s.set_read_timeout(Some(left.max(Duration::from_millis(10)))).ok();
+                    // Ours first, so that a peer of another shape learns why as well.
+                    s.write_all(&mine)
+                        .map_err(|e| ClusterError::Mismatch { address: from.to_string(), what: e.to_string() })?;
                     let peer = check_hello(&mut s, shape, &from.to_string())
                         .map_err(|what| ClusterError::Mismatch { address: from.to_string(), what })?;
                     if peer < me || sockets[peer].is_some() {
@@ -137,7 +140,6 @@ pub fn connect(shape: &Shape) -> Result<Vec<Option<TcpStream>>, ClusterError> {
                             what: format!("claims to be process {peer}, which is already connected or lower"),
                         });
                     }
-                    s.write_all(&mine).map_err(|e| unreachable(peer, e.to_string()))?;
                     sockets[peer] = Some(s);
                 }
                 Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {
