@@ -410,6 +410,10 @@ impl Default for GedSettings {
 pub struct CodebookSettings {
     /// Number of prototypes chosen by farthest-point selection; 0 = every training graph (the paper).
     pub prototypes: usize,
+    /// With `prototypes = 0`: above twice this many distinct training graphs, each graph's column is
+    /// measured through the nearest of this many farthest-point prototypes (linear, not quadratic, in the
+    /// library); 0 = never cap.
+    pub prototype_cap: usize,
     /// Keep the fewest principal components explaining this share of the variance.
     pub pca_variance: f64,
     /// Keep exactly this many components instead (0 = use `pca_variance`).
@@ -428,6 +432,7 @@ impl Default for CodebookSettings {
     fn default() -> Self {
         Self {
             prototypes: 0,
+            prototype_cap: 256,
             pca_variance: 0.95,
             pca_components: 0,
             k: 6,

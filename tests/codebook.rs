@@ -225,3 +225,46 @@ fn training_errors_are_typed() {
     assert_eq!(book.k(), 1);
     assert_eq!(book.label(&g).label, 0);
 }
+
+#[test]
+fn the_prototype_cap_keeps_every_column_through_few_distinct_prototypes_and_only_above_twice_the_cap() {
+    let training = sequences(3, 6, 10);
+    let (ged, cb) = settings();
+    let uncapped = Codebook::train(&training, &ged, &CodebookSettings { prototype_cap: 0, ..cb.clone() }).unwrap();
+    let distinct = uncapped.training.distinct_graphs;
+    assert!(distinct >= 5, "the fixture has {distinct} distinct graphs");
+    // At or below twice the cap the cap changes nothing.
+    let loose = CodebookSettings { prototype_cap: distinct.div_ceil(2), ..cb.clone() };
+    let same = Codebook::train(&training, &ged, &loose).unwrap();
+    assert_eq!(same.prototypes, uncapped.prototypes);
+    assert_eq!((&same.pca, &same.centres, &same.references), (&uncapped.pca, &uncapped.centres, &uncapped.references));
+    let cap = 2;
+    let capped = Codebook::train(&training, &ged, &CodebookSettings { prototype_cap: cap, ..cb.clone() }).unwrap();
+    // Every training graph keeps a column; the columns are measured through `cap` distinct graphs.
+    assert_eq!(capped.prototypes.len(), 60);
+    let mut set = strainmatch::graph::ged::GraphSet::new();
+    for p in &capped.prototypes {
+        set.insert(p);
+    }
+    assert_eq!(set.len(), cap);
+    // Round r measures the classes not chosen yet against the r-th prototype.
+    assert_eq!(
+        capped.training.cache.computed_pairs,
+        cap * distinct - cap * (cap + 1) / 2,
+        "distinct × cap, not distinct²"
+    );
+    // Each column holds the distance to its graph's nearest prototype (the first chosen on ties).
+    let gd = strainmatch::graph::ged::Ged::new(&ged).unwrap();
+    let reps: Vec<KeyFrameGraph> = (0..set.len()).map(|c| set.representative(c).clone()).collect();
+    let all: Vec<&KeyFrameGraph> = training.iter().flat_map(|s| &s.graphs).collect();
+    for (g, p) in all.iter().zip(&capped.prototypes) {
+        let d: Vec<f64> = reps.iter().map(|r| gd.distance(g, r)).collect();
+        let best = d.iter().cloned().fold(f64::INFINITY, f64::min);
+        assert_eq!(gd.distance(g, p), best, "a column's prototype is a nearest one");
+    }
+    for (seq, reference) in training.iter().zip(&capped.references) {
+        for (i, g) in seq.graphs.iter().enumerate() {
+            assert_eq!(capped.label(g).label, reference.labels[i], "labels agree with training");
+        }
+    }
+}

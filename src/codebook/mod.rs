@@ -270,7 +270,7 @@ impl Codebook {
         if graphs.is_empty() {
             return Err(CodebookError::EmptyTraining);
         }
-        let emb = embed::embed_training(&graphs, &engine_ged, cb.prototypes, cb.seed, progress);
+        let emb = embed::embed_training(&graphs, &engine_ged, cb.prototypes, cb.prototype_cap, cb.seed, progress);
         let weights: Vec<f64> = (0..emb.set.len()).map(|c| emb.set.multiplicity(c) as f64).collect();
         let components = if cb.pca_components > 0 {
             Components::Count(cb.pca_components)
