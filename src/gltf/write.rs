@@ -43,11 +43,17 @@ impl LabelledGlb {
         }
     }
 
-    fn view(&mut self, bytes: &[u8]) -> usize {
+    /// Appends `bytes` as a buffer view; `vertex` data gets the ARRAY_BUFFER target (34962), which the
+    /// Khronos validator asks of vertex attributes, while animation keys get none.
+    fn view(&mut self, bytes: &[u8], vertex: bool) -> usize {
         while !self.bin.len().is_multiple_of(4) {
             self.bin.push(0);
         }
-        self.views.push(json!({"buffer": 0, "byteOffset": self.bin.len(), "byteLength": bytes.len()}));
+        let mut view = json!({"buffer": 0, "byteOffset": self.bin.len(), "byteLength": bytes.len()});
+        if vertex {
+            view["target"] = json!(34962);
+        }
+        self.views.push(view);
         self.bin.extend_from_slice(bytes);
         self.views.len() - 1
     }
@@ -57,9 +63,9 @@ impl LabelledGlb {
         self.accessors.len() - 1
     }
 
-    fn floats(&mut self, values: &[f32], ty: &str, width: usize) -> usize {
+    fn floats(&mut self, values: &[f32], ty: &str, width: usize, vertex: bool) -> usize {
         let bytes: Vec<u8> = values.iter().flat_map(|v| v.to_le_bytes()).collect();
-        let view = self.view(&bytes);
+        let view = self.view(&bytes, vertex);
         let (mut min, mut max) = (vec![f32::INFINITY; width], vec![f32::NEG_INFINITY; width]);
         for chunk in values.chunks_exact(width) {
             for c in 0..width {
@@ -85,8 +91,8 @@ impl LabelledGlb {
                 rgba.extend_from_slice(&[c[0], c[1], c[2], 255]);
             }
         }
-        let position = self.floats(&corners, "VEC3", 3);
-        let view = self.view(&rgba);
+        let position = self.floats(&corners, "VEC3", 3, true);
+        let view = self.view(&rgba, true);
         let colour = self.accessor(json!({"bufferView": view, "componentType": 5121, "normalized": true,
             "count": rgba.len() / 4, "type": "VEC4"}));
         self.frames.push((position, colour));
@@ -119,8 +125,8 @@ impl LabelledGlb {
                 }
                 let input: Vec<f32> = keys.iter().map(|k| k.0).collect();
                 let output: Vec<f32> = keys.iter().flat_map(|k| [k.1; 3]).collect();
-                let i = self.floats(&input, "SCALAR", 1);
-                let o = self.floats(&output, "VEC3", 3);
+                let i = self.floats(&input, "SCALAR", 1, false);
+                let o = self.floats(&output, "VEC3", 3, false);
                 samplers.push(json!({"input": i, "output": o, "interpolation": "STEP"}));
                 channels.push(json!({"sampler": f, "target": {"node": f + 1, "path": "scale"}}));
             }
