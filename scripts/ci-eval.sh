@@ -67,6 +67,24 @@ prepare() {
     mapfile -t frames < <(find "$DATA/sumner-$animal-poses" -maxdepth 1 -name '*[0-9].obj' | sort -V)
     "$BIN" synth interpolate "${frames[@]}" -o "$EVAL_DATA/poses/$animal-poses" --frames-per-pose 10 2>/dev/null
   done
+  # Per source (issue 10: each scored on its own, so that a default cannot trade one for another):
+  # symlinks into the pooled set, plus the CMU clips of other subjects when present.
+  local src=$EVAL_DATA-sources
+  rm -rf "$src"
+  mkdir -p "$src/bandai" "$src/horse" "$src/poses"
+  for class in walk run dash bow; do ln -s "$(realpath "$EVAL_DATA/$class")" "$src/bandai/$class"; done
+  for class in horse collapse walking-cat; do ln -s "$(realpath "$EVAL_DATA/$class")" "$src/horse/$class"; done
+  for class in poses collapse walking-cat; do ln -s "$(realpath "$EVAL_DATA/$class")" "$src/poses/$class"; done
+  if [ -d "$DATA/cmu-mocap-dev" ]; then
+    # 120 fps clips: every 8th frame gives the Bandai takes' 15 fps (30 fps, every 2nd).
+    local dir
+    for dir in "$DATA"/cmu-mocap-dev/*/; do
+      class=$(basename "$dir")
+      for bvh in "$dir"*.bvh; do
+        "$BIN" synth skin --bvh "$bvh" -o "$src/cmu/$class" --every $((EVERY * 4)) --format pc2 2>/dev/null
+      done
+    done
+  fi
   echo "ci-eval: prepared $EVAL_DATA in $((SECONDS - t0)) s" >&2
 }
 
@@ -80,14 +98,33 @@ evaluate() {
   echo "ci-eval: $name in $((SECONDS - t0)) s: $(head -n 3 "$EVAL_OUT/$name.txt" | tail -n 1)" >&2
 }
 
+# evaluate_sources NAME [--set ...]: the same settings on each source alone, outputs under
+# $EVAL_OUT/NAME-SOURCE.* (text, JSON, heat map, confusion matrix PNG).
+evaluate_sources() {
+  local name=$1
+  shift
+  local src
+  for src in "$EVAL_DATA"-sources/*/; do
+    src=$(basename "$src")
+    local out=$EVAL_OUT/$name-$src
+    "$BIN" eval "$EVAL_DATA-sources/$src" "$@" --text "$out.txt" --json "$out.json" --heatmap "$out.png" \
+      --confusion "$out-confusion.png" >/dev/null
+    echo "ci-eval: $name on $src: $(head -n 3 "$out.txt" | tail -n 1)" >&2
+  done
+}
+
 prepare
 mkdir -p "$EVAL_OUT"
 evaluate default --stages
 evaluate paper --stages --set preset=paper
+evaluate_sources default
+evaluate_sources paper --set preset=paper
 if [ -n "${EXTRA_SETTINGS:-}" ]; then
   while IFS='|' read -r name sets; do
     [ -z "$name" ] && continue
     # shellcheck disable=SC2086 # the settings are words on purpose
     evaluate "$name" $sets
+    # shellcheck disable=SC2086
+    evaluate_sources "$name" $sets
   done <"$EXTRA_SETTINGS"
 fi

@@ -5,18 +5,21 @@
 //! This module reads recordings through [`ReplaySource`]; it writes nothing (the CLI does).
 
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use rayon::prelude::*;
 use serde::Serialize;
 
+use crate::align::dtw::{dtw_path, dtw_similarity, rho_from_cost};
+use crate::align::frame_match::{FrameMatcher, SignatureReference};
 use crate::align::similarity::{align_symbols, self_score, similarity_matrix};
 use crate::align::{AlignError, Alignment, Normalisation, Scoring, Symbol};
 use crate::codebook::{Codebook, CodebookError, ReferenceSequence, TrainingSequence, train_pair};
 use crate::graph::ged::ProgressFn;
 use crate::pipeline::reference_symbols;
 
-use crate::config::{Config, SigmaPolicy};
+use crate::config::{Config, SigmaPolicy, SignatureSettings};
 use crate::events::{Event, KeyFrame};
 use crate::io::ReadError;
 use crate::labels::{Labeler, StrainSum};
@@ -91,6 +94,8 @@ pub struct SequenceRun {
     pub st: Vec<Vec<bool>>,
     /// Significant segments with their extents (with `Keep::st`).
     pub segments: Vec<Segment>,
+    /// The strain signature of every processed frame (always kept: frames × bins).
+    pub signatures: Vec<Vec<f64>>,
 }
 
 impl SequenceRun {
@@ -194,11 +199,13 @@ fn run_pipeline(
         labels: Vec::new(),
         st: Vec::new(),
         segments: Vec::new(),
+        signatures: Vec::new(),
     };
     for (consumed, input) in inputs.enumerate() {
         let events = pipeline.push_observed(input, &mut |o| match o {
             Observed::Strain(s) => {
                 run.frames.push(s.index);
+                run.signatures.push(s.signature.clone());
                 if keep.strain {
                     run.strain.push(s.strain.clone());
                 }
@@ -322,7 +329,100 @@ pub fn build_codebook(
     progress: Option<&ProgressFn<'_>>,
 ) -> Result<Codebook, BatchError> {
     let training: Vec<TrainingSequence> = runs.iter().map(training_sequence).collect();
-    Ok(Codebook::train_with_progress(&training, &config.ged, &config.codebook, progress)?)
+    let mut codebook = Codebook::train_with_progress(&training, &config.ged, &config.codebook, progress)?;
+    // Library file version 2: every reference also keeps its per-frame signatures (metric `signature`).
+    for (reference, run) in codebook.references.iter_mut().zip(runs) {
+        reference.signatures = run.signatures.clone();
+        reference.signature_frames = run.frames.clone();
+    }
+    codebook.signature = Some(config.signature.clone());
+    Ok(codebook)
+}
+
+/// Why a library cannot drive the per-frame signature matcher.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SignatureLibraryError {
+    /// A version 1 file, or one built without signatures.
+    #[error(
+        "the library holds no strain signatures (a version 1 file): rebuild it with `strainmatch library build`, \
+         or use --set metric=paper"
+    )]
+    NoSignatures,
+    /// Signatures made with other settings than the live run's.
+    #[error(
+        "the library's signatures were made with other [signature] settings ({library}) than this run's ({run}); \
+         use the same settings, or rebuild the library"
+    )]
+    Settings {
+        /// The library's, as TOML-ish text.
+        library: String,
+        /// The run's.
+        run: String,
+    },
+}
+
+/// The per-frame matcher over a library's signatures, for `config` (metric `signature` or `fused`).
+pub fn frame_matcher(codebook: &Codebook, config: &Config) -> Result<FrameMatcher, SignatureLibraryError> {
+    Ok(FrameMatcher::new(
+        signature_references(codebook, config)?,
+        config.signature.live_decay,
+        config.matching.every,
+        config.matching.top,
+    ))
+}
+
+/// A library's signatures as matcher references; refused when they were made differently from `config`'s
+/// (the histogram keys must agree; DTW and live keys may differ).
+pub fn signature_references(
+    codebook: &Codebook,
+    config: &Config,
+) -> Result<Arc<Vec<SignatureReference>>, SignatureLibraryError> {
+    let Some(lib) = &codebook.signature else { return Err(SignatureLibraryError::NoSignatures) };
+    let run = &config.signature;
+    let key = |s: &SignatureSettings| {
+        format!(
+            "bins {}, log_min {}, log_max {}, speed {}, lag {}, smoothing {}",
+            s.bins, s.log_min, s.log_max, s.speed, s.lag, s.smoothing
+        )
+    };
+    if key(lib) != key(run) {
+        return Err(SignatureLibraryError::Settings { library: key(lib), run: key(run) });
+    }
+    Ok(Arc::new(
+        codebook
+            .references
+            .iter()
+            .map(|r| SignatureReference::new(r.name.clone(), r.signature_frames.clone(), &r.signatures, lib.bins))
+            .collect(),
+    ))
+}
+
+/// The signature similarity matrix of segmented sequences (DTW, `signature.band`), in parallel over pairs.
+pub fn signature_matrix(runs: &[SequenceRun], config: &Config) -> Vec<Vec<f64>> {
+    let n = runs.len();
+    let index: Vec<(usize, usize)> = (0..n).flat_map(|a| (a + 1..n).map(move |b| (a, b))).collect();
+    let values: Vec<f64> = index
+        .par_iter()
+        .map(|&(a, b)| dtw_similarity(&runs[a].signatures, &runs[b].signatures, config.signature.band))
+        .collect();
+    let mut rho = vec![vec![0.0; n]; n];
+    for (i, r) in runs.iter().enumerate() {
+        rho[i][i] = if r.signatures.is_empty() { 0.0 } else { 1.0 };
+    }
+    for (&(a, b), &v) in index.iter().zip(&values) {
+        rho[a][b] = v;
+        rho[b][a] = v;
+    }
+    rho
+}
+
+/// `weight · signature + (1 − weight) · paper`, entry by entry (metric `fused`).
+pub fn fuse(signature: &[Vec<f64>], paper: &[Vec<f64>], weight: f64) -> Vec<Vec<f64>> {
+    signature
+        .iter()
+        .zip(paper)
+        .map(|(s, p)| s.iter().zip(p).map(|(x, y)| weight * x + (1.0 - weight) * y).collect())
+        .collect()
 }
 
 /// One aligned pair of key frames, as frames and times of both sequences.
@@ -390,8 +490,11 @@ pub struct SimilarityReport {
     /// Mean centre distance D̄ (library mode).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub d_bar: Option<f64>,
-    /// Every pair `a < b`.
+    /// Every pair `a < b` (for `signature`, `aligned` lists the DTW path's frames; `delta` is its cost).
     pub pairs: Vec<PairReport>,
+    /// Metric `fused`: the signature side of every pair (DTW path frames, ρ of the signatures alone).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub signature_pairs: Vec<PairReport>,
 }
 
 fn aligned_frames(alignment: &Alignment, a: &ReferenceSequence, b: &ReferenceSequence) -> Vec<AlignedKeyFrames> {
@@ -411,8 +514,91 @@ fn normalisation(config: &Config) -> Normalisation {
     config.alignment.normalize.parse().unwrap_or(Normalisation::Geometric)
 }
 
-/// The similarity matrix of segmented sequences, in `codebook.mode` (`library` or `pairwise`).
+/// The similarity matrix of segmented sequences under `metric`: `paper` (in `codebook.mode`, `library` or
+/// `pairwise`), `signature` (DTW on per-frame signatures; the explanation aligns frames) or `fused`.
 pub fn similarity(runs: &[SequenceRun], config: &Config) -> Result<SimilarityReport, BatchError> {
+    match config.metric.as_str() {
+        "signature" => Ok(signature_similarity(runs, config)),
+        "fused" => {
+            let mut report = paper_similarity(runs, config)?;
+            let signature = signature_similarity(runs, config);
+            report.rho = fuse(&signature.rho, &report.rho, config.signature.fused_weight);
+            for p in &mut report.pairs {
+                p.rho = report.rho[p.a][p.b];
+            }
+            report.mode = format!("fused ({})", report.mode);
+            report.signature_pairs = signature.pairs;
+            Ok(report)
+        }
+        _ => paper_similarity(runs, config),
+    }
+}
+
+/// The signature similarity with every pair's DTW path as aligned frames.
+fn signature_similarity(runs: &[SequenceRun], config: &Config) -> SimilarityReport {
+    let n = runs.len();
+    let band = config.signature.band;
+    let index: Vec<(usize, usize)> = (0..n).flat_map(|a| (a + 1..n).map(move |b| (a, b))).collect();
+    let pairs: Vec<PairReport> = index
+        .par_iter()
+        .map(|&(a, b)| {
+            let (ra, rb) = (&runs[a], &runs[b]);
+            let path = dtw_path(&ra.signatures, &rb.signatures, band);
+            let time = |r: &SequenceRun, i: usize| r.frames[i] as f64 / config.input.fps;
+            PairReport {
+                a,
+                b,
+                delta: path.cost,
+                rho: rho_from_cost(path.cost, ra.signatures.len(), rb.signatures.len()),
+                gaps: 0,
+                aligned: path
+                    .pairs
+                    .iter()
+                    .map(|&(i, j)| AlignedKeyFrames {
+                        a_frame: ra.frames[i],
+                        a_time: time(ra, i),
+                        b_frame: rb.frames[j],
+                        b_time: time(rb, j),
+                    })
+                    .collect(),
+                d: None,
+            }
+        })
+        .collect();
+    let mut rho = vec![vec![0.0; n]; n];
+    let mut delta = vec![vec![0.0; n]; n];
+    for (i, r) in runs.iter().enumerate() {
+        rho[i][i] = if r.signatures.is_empty() { 0.0 } else { 1.0 };
+    }
+    for p in &pairs {
+        rho[p.a][p.b] = p.rho;
+        rho[p.b][p.a] = p.rho;
+        delta[p.a][p.b] = p.delta;
+        delta[p.b][p.a] = p.delta;
+    }
+    SimilarityReport {
+        mode: "signature".into(),
+        names: runs.iter().map(|r| r.name.clone()).collect(),
+        rho,
+        delta,
+        sequences: runs
+            .iter()
+            .map(|r| LabelledSequence {
+                name: r.name.clone(),
+                labels: Vec::new(),
+                frames: r.frames.clone(),
+                times: r.frames.iter().map(|&f| f as f64 / config.input.fps).collect(),
+            })
+            .collect(),
+        d: None,
+        d_bar: None,
+        pairs,
+        signature_pairs: Vec::new(),
+    }
+}
+
+/// The paper's similarity matrix, in `codebook.mode` (`library` or `pairwise`).
+fn paper_similarity(runs: &[SequenceRun], config: &Config) -> Result<SimilarityReport, BatchError> {
     let embeddings = config.alignment.symbols == "embeddings";
     let names: Vec<String> = runs.iter().map(|r| r.name.clone()).collect();
     let n = runs.len();
@@ -469,6 +655,7 @@ pub fn similarity(runs: &[SequenceRun], config: &Config) -> Result<SimilarityRep
             d: None,
             d_bar: None,
             pairs,
+            signature_pairs: Vec::new(),
         });
     }
     let codebook = build_codebook(runs, config, None)?;
@@ -507,5 +694,6 @@ pub fn similarity(runs: &[SequenceRun], config: &Config) -> Result<SimilarityRep
         d: Some(codebook.d.clone()),
         d_bar: Some(codebook.d_bar),
         pairs,
+        signature_pairs: Vec::new(),
     })
 }

@@ -352,11 +352,14 @@ pub struct MatchingSettings {
     pub window: usize,
     /// How many references a match event lists.
     pub top: usize,
+    /// Per-frame matching (metric `signature` or `fused`): a `match` event every this many frames, and
+    /// whenever the best reference changes.
+    pub every: u64,
 }
 
 impl Default for MatchingSettings {
     fn default() -> Self {
-        Self { window: 64, top: 3 }
+        Self { window: 64, top: 3, every: 1 }
     }
 }
 
@@ -398,6 +401,48 @@ impl Default for CheckpointSettings {
 pub struct EventSettings {
     /// Emit a `frame` event for every frame (σ, deformed count, degenerate counts).
     pub frames: bool,
+    /// Frame events also carry the frame's strain signature.
+    pub signature: bool,
+}
+
+/// `[signature]`: the per-frame strain signature (issue 10) and its alignment by DTW.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SignatureSettings {
+    /// Histogram bins over `[log_min, log_max]` of log10(excess strain).
+    pub bins: usize,
+    /// Lower end of the log10 range (strain below it, rigid motion included, falls in the first bin).
+    pub log_min: f64,
+    /// Upper end of the log10 range (strain above it falls in the last bin).
+    pub log_max: f64,
+    /// Speed normalisation: `none`, or `running` (strain divided by the running area-weighted mean).
+    pub speed: String,
+    /// Strain against the frame this many steps back (1 = the previous frame, as the labels).
+    pub lag: usize,
+    /// Rounds of 1-ring smoothing of strain before the histogram (0 = off).
+    pub smoothing: u32,
+    /// Sakoe-Chiba band of the batch DTW, as a fraction of the longer sequence (0 = no band).
+    pub band: f64,
+    /// Weight of the signature similarity in `metric = "fused"` (the rest goes to the paper's ρ).
+    pub fused_weight: f64,
+    /// Forgetting factor of the live subsequence alignment per frame (1 = never forget).
+    pub live_decay: f64,
+}
+
+impl Default for SignatureSettings {
+    fn default() -> Self {
+        Self {
+            bins: 24,
+            log_min: -7.0,
+            log_max: 1.0,
+            speed: "none".into(),
+            lag: 1,
+            smoothing: 0,
+            band: 0.0,
+            fused_weight: 0.5,
+            live_decay: 0.97,
+        }
+    }
 }
 
 /// The whole configuration. `Config::default()` equals `config/default.toml` (a test checks it).
@@ -408,6 +453,9 @@ pub struct Config {
     /// defaults) or `paper` (the metric exactly as DESIGN §2 specifies it, every §2.9 remedy off). See
     /// [`Preset`].
     pub preset: String,
+    /// The similarity metric: `paper` (key-frame graphs, codebook, Smith-Waterman), `signature` (per-frame
+    /// strain signatures aligned by DTW) or `fused` (a weighted mean of the two ρ).
+    pub metric: String,
     /// Frame input.
     pub input: InputSettings,
     /// Resampling.
@@ -432,12 +480,15 @@ pub struct Config {
     pub checkpoint: CheckpointSettings,
     /// Event stream.
     pub events: EventSettings,
+    /// Strain signatures.
+    pub signature: SignatureSettings,
 }
 
 impl Default for Config {
     fn default() -> Self {
         Self {
             preset: Preset::Strainmatch.name().into(),
+            metric: "signature".into(),
             input: InputSettings::default(),
             resample: ResampleSettings::default(),
             strain: StrainSettings::default(),
@@ -450,6 +501,7 @@ impl Default for Config {
             watch: WatchSettings::default(),
             checkpoint: CheckpointSettings::default(),
             events: EventSettings::default(),
+            signature: SignatureSettings::default(),
         }
     }
 }
@@ -498,6 +550,7 @@ impl Preset {
                 ("alignment.normalize", "\"geometric\""),
                 ("codebook.mode", "\"library\""),
                 ("labels.smoothing", "0"),
+                ("metric", "\"paper\""),
             ],
         }
     }
@@ -631,6 +684,22 @@ impl Config {
         check(self.watch.gap_timeout >= 0.0, "watch.gap_timeout must be >= 0");
         check(self.watch.settle >= 0.0, "watch.settle must be >= 0");
         check(self.checkpoint.every >= 1, "checkpoint.every must be >= 1");
+        check(
+            ["paper", "signature", "fused"].contains(&self.metric.as_str()),
+            "metric must be paper, signature or fused",
+        );
+        let sig = &self.signature;
+        check((1..=1024).contains(&sig.bins), "signature.bins must be in 1..=1024");
+        check(
+            sig.log_min.is_finite() && sig.log_max.is_finite() && sig.log_min < sig.log_max,
+            "signature.log_min must be finite and below signature.log_max",
+        );
+        check(["none", "running"].contains(&sig.speed.as_str()), "signature.speed must be none or running");
+        check((1..=64).contains(&sig.lag), "signature.lag must be in 1..=64");
+        check((0.0..=1.0).contains(&sig.band), "signature.band must be in [0, 1] (0 = no band)");
+        check((0.0..=1.0).contains(&sig.fused_weight), "signature.fused_weight must be in [0, 1]");
+        check(sig.live_decay > 0.0 && sig.live_decay <= 1.0, "signature.live_decay must be in (0, 1]");
+        check(self.matching.every >= 1, "matching.every must be >= 1");
         if p.is_empty() { Ok(()) } else { Err(ConfigError::Invalid(p)) }
     }
 }

@@ -311,6 +311,9 @@ pub struct EvalReport {
     pub focus: Option<FocusScore>,
     /// Per class.
     pub per_class: Vec<ClassScore>,
+    /// Confusion of the nearest neighbour: `confusion[c][d]` queries of class `c` whose nearest neighbour is
+    /// of class `d` (classes in [`EvalReport::classes`] order).
+    pub confusion: Vec<Vec<usize>>,
     /// Per stage (with `EvalOptions::stages`, library mode).
     pub stages: Vec<StageScore>,
     /// Timings.
@@ -549,7 +552,10 @@ pub fn evaluate(
     };
     let mut timings = Timings { segment: start.elapsed().as_secs_f64(), ..Timings::default() };
     let names: Vec<String> = runs.iter().map(|r| r.name.clone()).collect();
-    let (rho, stages) = if config.codebook.mode == "pairwise" {
+    let need_paper = config.metric != "signature" || options.stages;
+    let (paper_rho, mut stages) = if !need_paper {
+        (Vec::new(), Vec::new())
+    } else if config.codebook.mode == "pairwise" {
         let t = Instant::now();
         let report = batch::similarity(&runs, config)?;
         timings.codebook = t.elapsed().as_secs_f64();
@@ -577,8 +583,30 @@ pub fn evaluate(
         timings.stages = t.elapsed().as_secs_f64();
         (rho, stages)
     };
+    let rho = if config.metric == "paper" {
+        paper_rho
+    } else {
+        let t = Instant::now();
+        let signature = batch::signature_matrix(&runs, config);
+        timings.align += t.elapsed().as_secs_f64();
+        if options.stages {
+            let (_, _, retrieval, _, focus) = score(&class_names, &signature, &options.focus);
+            stages.push(StageScore { stage: "signature DTW (ρ)".into(), retrieval, focus });
+        }
+        if config.metric == "fused" {
+            batch::fuse(&signature, &paper_rho, config.signature.fused_weight)
+        } else {
+            signature
+        }
+    };
     let (classes, class_of, retrieval, per_class, focus) = score(&class_names, &rho, &options.focus);
     let nn = nearest_neighbours(&rho, &class_of);
+    let mut confusion = vec![vec![0usize; classes.len()]; classes.len()];
+    for (i, j) in nn.iter().enumerate() {
+        if let Some(j) = j {
+            confusion[class_of[i]][class_of[*j]] += 1;
+        }
+    }
     let sequences = runs
         .iter()
         .enumerate()
@@ -608,6 +636,7 @@ pub fn evaluate(
         retrieval,
         focus,
         per_class,
+        confusion,
         stages,
         timings,
     })
@@ -620,11 +649,12 @@ impl EvalReport {
         let r = &self.retrieval;
         let c = &self.config;
         let mut out = format!(
-            "eval {}: {} sequences in {} classes; preset {}, ged.normalize {}, ged.refine {}, alignment.symbols \
+            "eval {}: {} sequences in {} classes; metric {}, preset {}, ged.normalize {}, ged.refine {}, alignment.symbols \
              {}, alignment.normalize {}, codebook.mode {}, labels.smoothing {}\n",
             self.root,
             self.sequences.len(),
             self.classes.len(),
+            c.metric,
             c.preset,
             c.ged.normalize,
             c.ged.refine,
@@ -658,6 +688,12 @@ impl EvalReport {
                 "{} | {} | {} | {} | {:.3} | {:.3} | {:.3}\n",
                 p.class, p.sequences, p.queries, p.nn_hits, p.map, p.within, p.between
             );
+        }
+        out += "\nconfusion of the nearest neighbour (rows: query class, columns: its nearest neighbour's class)\n";
+        out += &format!("class | {}\n", self.classes.join(" | "));
+        for (c, row) in self.confusion.iter().enumerate() {
+            let cells: Vec<String> = row.iter().map(|x| x.to_string()).collect();
+            out += &format!("{} | {}\n", self.classes[c], cells.join(" | "));
         }
         if !self.stages.is_empty() {
             out += "\nstage | NN accuracy | mAP | focus NN accuracy | focus mAP\n";

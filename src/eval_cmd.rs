@@ -23,6 +23,9 @@ pub struct EvalArgs {
     /// Write the similarity matrix as a heat map PNG, ordered by class, with class boundaries.
     #[arg(long, value_name = "F.png")]
     heatmap: Option<PathBuf>,
+    /// Write the nearest-neighbour confusion matrix as a PNG (rows: query class, each row's share per class).
+    #[arg(long, value_name = "F.png")]
+    confusion: Option<PathBuf>,
     /// Write the text report here instead of stdout.
     #[arg(long, value_name = "F.txt")]
     text: Option<PathBuf>,
@@ -56,6 +59,19 @@ pub fn run(args: EvalArgs) -> Result<()> {
     }
     if let Some(p) = &args.heatmap {
         render::heat_map(&report.labels(), &report.rho, Some(&report.groups()))
+            .write_png(p)
+            .with_context(|| format!("writing {}", p.display()))?;
+    }
+    if let Some(p) = &args.confusion {
+        let shares: Vec<Vec<f64>> = report
+            .confusion
+            .iter()
+            .map(|row| {
+                let total: usize = row.iter().sum();
+                row.iter().map(|&x| if total == 0 { 0.0 } else { x as f64 / total as f64 }).collect()
+            })
+            .collect();
+        render::heat_map(&report.classes, &shares, None)
             .write_png(p)
             .with_context(|| format!("writing {}", p.display()))?;
     }

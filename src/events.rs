@@ -87,6 +87,9 @@ pub enum Event {
         degenerate: u32,
         /// Capped strains.
         capped: u32,
+        /// The frame's strain signature (with `events.signature = true`).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        signature: Option<Vec<f64>>,
     },
     /// A segment reached the noise floor (it counts from now on; `first` may be in the past).
     SegmentStarted {
@@ -125,10 +128,14 @@ pub enum Event {
         frame: u64,
         /// Its time.
         time: f64,
-        /// Number of live key frames in the window.
+        /// Number of live key frames in the window (per-frame matches: live frames since the best match
+        /// started).
         window: u32,
         /// Best references, best first.
         best: Vec<MatchEntry>,
+        /// `"signature"` for per-frame matches (metric `signature` or `fused`); absent for key-frame matches.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        metric: Option<String>,
     },
     /// A frame that could not be used (the stream goes on or stops per `input.on_error`).
     FrameError {

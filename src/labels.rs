@@ -105,6 +105,9 @@ pub struct LabelFrame {
     pub deformed_count: u32,
     /// Strain counters of the frame.
     pub counts: StrainCounts,
+    /// The frame's strain signature, carried from the strain frame.
+    #[serde(default)]
+    pub signature: Vec<f64>,
 }
 
 /// The labelling stage.
@@ -178,13 +181,13 @@ impl Labeler {
 
     /// Labels one frame.
     pub fn push(&mut self, frame: StrainFrame) -> LabelFrame {
-        let StrainFrame { index, time, mut strain, areas, counts } = frame;
+        let StrainFrame { index, time, mut strain, areas, counts, signature } = frame;
         self.prepare(&mut strain);
         let sigma = self.update_sigma(&strain);
         let thr = threshold(sigma, self.settings.tau);
         let deformed: Vec<bool> = strain.iter().map(|&e| e > thr).collect();
         let deformed_count = deformed.iter().filter(|&&d| d).count() as u32;
-        LabelFrame { index, time, deformed, areas, sigma, threshold: thr, deformed_count, counts }
+        LabelFrame { index, time, deformed, areas, sigma, threshold: thr, deformed_count, counts, signature }
     }
 }
 

@@ -25,6 +25,7 @@ pub mod pipeline;
 pub mod render;
 pub mod rng;
 pub mod segment;
+pub mod signature;
 pub mod sources;
 pub mod strain;
 pub mod synth;

@@ -12,6 +12,7 @@ use std::sync::Arc;
 use crossbeam_channel::{Receiver, Sender, bounded};
 use serde::{Deserialize, Serialize};
 
+use crate::align::frame_match::FrameMatcher;
 use crate::align::live::{LiveMatcher, LiveReference};
 use crate::align::{AlignError, Normalisation, Scoring, Symbol};
 use crate::codebook::{Codebook, ReferenceSequence};
@@ -23,6 +24,7 @@ use crate::labels::{LabelError, LabelFrame, Labeler};
 use crate::math::Vec3;
 use crate::mesh::{Frame, FrameError, Topology};
 use crate::segment::Segmenter;
+use crate::signature::SignatureStage;
 use crate::sources::{SourceError, SourceItem};
 use crate::strain::{StrainFrame, StrainStage};
 
@@ -126,6 +128,8 @@ pub enum FrontOutput {
 pub struct FrontStage {
     topology: Topology,
     strain: StrainStage,
+    /// The strain signature of each frame (issue 10), next to the strain.
+    signature: SignatureStage,
     on_error: OnError,
     /// Resampling to `resample.fps`, when on; after the checks, before strain.
     resampler: Option<Resampler>,
@@ -143,6 +147,7 @@ impl FrontStage {
         Self {
             topology: topology.clone(),
             strain: StrainStage::new(topology, &config.strain),
+            signature: SignatureStage::new(topology, &config.signature, &config.strain),
             on_error: config.input.on_error,
             resampler: (config.resample.fps > 0.0).then(|| Resampler::new(config.resample.fps)),
             last_index: None,
@@ -178,9 +183,15 @@ impl FrontStage {
                 self.last_index = Some(frame.index);
                 self.last_position = self.last_position.max(Some(frame.index));
                 self.last_time = Some(frame.time);
+                let (strain, signature) = (&mut self.strain, &mut self.signature);
+                let mut strain_of = |f: &Frame| {
+                    let mut s = strain.push(f);
+                    s.signature = signature.push(&f.positions, &s.strain, &s.areas);
+                    FrontOutput::Strain(s)
+                };
                 match &mut self.resampler {
-                    None => vec![FrontOutput::Strain(self.strain.push(&frame))],
-                    Some(r) => r.push(frame).iter().map(|f| FrontOutput::Strain(self.strain.push(f))).collect(),
+                    None => vec![strain_of(&frame)],
+                    Some(r) => r.push(frame).iter().map(strain_of).collect(),
                 }
             }
             Input::Error { origin, message, position } => {
@@ -199,12 +210,23 @@ impl FrontStage {
 pub struct SegmentStage {
     segmenter: Segmenter,
     frame_events: bool,
+    /// Frame events carry the signature.
+    #[serde(default)]
+    signature_events: bool,
+    /// Per-frame matching on signatures (metric `signature` or `fused`, with a library).
+    #[serde(default)]
+    frame_matcher: Option<FrameMatcher>,
 }
 
 impl SegmentStage {
     /// A segment stage for `topology`.
     pub fn new(topology: &Topology, config: &Config) -> Self {
-        Self { segmenter: Segmenter::new(topology, &config.segments), frame_events: config.events.frames }
+        Self {
+            segmenter: Segmenter::new(topology, &config.segments),
+            frame_events: config.events.frames,
+            signature_events: config.events.signature,
+            frame_matcher: None,
+        }
     }
 
     /// Events of one labelled frame.
@@ -219,9 +241,13 @@ impl SegmentStage {
                 deformed: frame.deformed_count,
                 degenerate: frame.counts.degenerate,
                 capped: frame.counts.capped,
+                signature: self.signature_events.then(|| frame.signature.clone()),
             });
         }
         events.extend(self.segmenter.push(frame));
+        if let Some(m) = &mut self.frame_matcher {
+            events.extend(m.push(frame.index, frame.time, &frame.signature));
+        }
         events
     }
 
@@ -237,6 +263,11 @@ impl SegmentStage {
             errors,
         });
         events
+    }
+
+    /// The per-frame matcher, if any (to re-attach its references after loading a checkpoint).
+    pub fn frame_matcher_mut(&mut self) -> Option<&mut FrameMatcher> {
+        self.frame_matcher.as_mut()
     }
 
     /// The segmenter.
@@ -264,6 +295,9 @@ pub struct PostStage {
     /// dropped once outside the window).
     live_frames: VecDeque<(usize, u64)>,
     window: usize,
+    /// Key-frame match events are not emitted (metric `signature` or `fused`: the frame matcher answers).
+    #[serde(default)]
+    quiet: bool,
 }
 
 impl PostStage {
@@ -285,6 +319,7 @@ impl PostStage {
             embeddings,
             live_frames: VecDeque::new(),
             window: config.matching.window,
+            quiet: config.metric != "paper",
         })
     }
 
@@ -337,7 +372,10 @@ impl PostStage {
                     })
                     .collect();
                 let window = (update.key_frame + 1 - update.window_start) as u32;
-                out.push(Event::Match { frame, time, window, best });
+                if self.quiet {
+                    return out;
+                }
+                out.push(Event::Match { frame, time, window, best, metric: None });
             }
             Err(e) => out.push(Event::FrameError { origin: format!("key frame {frame}"), message: e.to_string() }),
         }
@@ -389,6 +427,12 @@ impl Pipeline {
     /// Replaces the post stage (codebook labelling, matching).
     pub fn set_post(&mut self, post: PostStage) {
         self.post = post;
+    }
+
+    /// Installs the per-frame signature matcher (metric `signature` or `fused`); its `match` events follow
+    /// each frame's segment events.
+    pub fn set_frame_matcher(&mut self, matcher: FrameMatcher) {
+        self.segments.frame_matcher = Some(matcher);
     }
 
     /// Whether an error under `on_error = stop` has ended the stream.
@@ -474,7 +518,7 @@ pub struct PipelineState {
 }
 
 /// Version of [`PipelineState`].
-pub const STATE_VERSION: u32 = 1;
+pub const STATE_VERSION: u32 = 2;
 
 impl Pipeline {
     /// Index of the last frame accepted by the front stage.

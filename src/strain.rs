@@ -277,6 +277,9 @@ pub struct StrainFrame {
     pub areas: Vec<f64>,
     /// Degenerate and capped counts.
     pub counts: StrainCounts,
+    /// The frame's strain signature (filled by the pipeline's front stage, [`crate::signature`]).
+    #[serde(default)]
+    pub signature: Vec<f64>,
 }
 
 /// The strain stage: frames in, [`StrainFrame`]s out. Frames must already fit the topology.
@@ -297,7 +300,7 @@ impl StrainStage {
         let mut strain = vec![0.0; n];
         let mut areas = vec![0.0; n];
         let counts = self.kernel.push(&frame.positions, &mut strain, &mut areas);
-        StrainFrame { index: frame.index, time: frame.time, strain, areas, counts }
+        StrainFrame { index: frame.index, time: frame.time, strain, areas, counts, signature: Vec::new() }
     }
 }
 

@@ -173,6 +173,7 @@ fn online(
             threshold: 1.0,
             deformed_count: labels.iter().filter(|&&d| d).count() as u32,
             counts: StrainCounts::default(),
+            signature: Vec::new(),
         };
         events.extend(seg.push(&frame));
     }
@@ -299,6 +300,7 @@ fn emitted_key_frames_never_wait_longer_than_the_lag() {
             threshold: 1.0,
             deformed_count: 1,
             counts: StrainCounts::default(),
+            signature: Vec::new(),
         };
         for e in seg.push(&frame) {
             if let Event::KeyFrame(k) = e {

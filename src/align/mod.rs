@@ -30,6 +30,8 @@
 
 use serde::{Deserialize, Serialize};
 
+pub mod dtw;
+pub mod frame_match;
 pub mod live;
 pub mod similarity;
 pub mod sw;

@@ -16,7 +16,9 @@ use crate::graph::KeyFrameGraph;
 /// The `"format"` value of a codebook file.
 pub const FORMAT: &str = "strainmatch-codebook";
 /// The file version this build writes and reads.
-pub const VERSION: u64 = 1;
+pub const VERSION: u64 = 2;
+/// The oldest file version this build still reads (version 1: no signatures; metric `paper` only).
+pub const OLDEST_VERSION: u64 = 1;
 
 #[derive(Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -32,6 +34,9 @@ struct CodebookFile {
     d_bar: f64,
     references: Vec<ReferenceSequence>,
     training: TrainingStats,
+    /// Version 2: the settings of the references' signatures.
+    #[serde(default)]
+    signature: Option<crate::config::SignatureSettings>,
 }
 
 #[derive(Deserialize)]
@@ -92,6 +97,39 @@ fn validate(f: &CodebookFile) -> Result<(), String> {
     Ok(())
 }
 
+/// The signatures of version 2 files: every reference has one per frame (or none at all), each of
+/// `signature.bins` finite values.
+fn validate_signatures(f: &CodebookFile) -> Result<(), String> {
+    let Some(settings) = &f.signature else {
+        return match f.references.iter().find(|s| !s.signatures.is_empty()) {
+            Some(s) => Err(format!("reference {:?} has signatures but the file has no \"signature\" settings", s.name)),
+            None => Ok(()),
+        };
+    };
+    for s in &f.references {
+        if s.signatures.len() != s.signature_frames.len() {
+            return Err(format!(
+                "reference {:?} has {} signatures and {} signature frames",
+                s.name,
+                s.signatures.len(),
+                s.signature_frames.len()
+            ));
+        }
+        if let Some((i, x)) = s.signatures.iter().enumerate().find(|(_, x)| x.len() != settings.bins) {
+            return Err(format!(
+                "reference {:?} signature {i} has {} bins, signature.bins is {}",
+                s.name,
+                x.len(),
+                settings.bins
+            ));
+        }
+        if let Some(i) = s.signatures.iter().position(|x| x.iter().any(|v| !v.is_finite())) {
+            return Err(format!("reference {:?} signature {i} has a value that is not finite", s.name));
+        }
+    }
+    Ok(())
+}
+
 impl Codebook {
     /// The codebook as JSON text (the file format).
     pub fn to_json_string(&self) -> String {
@@ -107,6 +145,7 @@ impl Codebook {
             d_bar: self.d_bar,
             references: self.references.clone(),
             training: self.training.clone(),
+            signature: self.signature.clone(),
         };
         // Serialising plain data with finite floats cannot fail.
         serde_json::to_string(&file).unwrap_or_default()
@@ -124,7 +163,7 @@ impl Codebook {
             }
         }
         match header.version.as_ref().and_then(|v| v.as_u64()) {
-            Some(VERSION) => {}
+            Some(v) if (OLDEST_VERSION..=VERSION).contains(&v) => {}
             Some(found) => return Err(CodebookError::Version { origin: origin.into(), found, supported: VERSION }),
             None => {
                 return Err(CodebookError::Inconsistent {
@@ -135,6 +174,7 @@ impl Codebook {
         }
         let f: CodebookFile = serde_json::from_str(text).map_err(json)?;
         validate(&f).map_err(|what| CodebookError::Inconsistent { origin: origin.into(), what })?;
+        validate_signatures(&f).map_err(|what| CodebookError::Inconsistent { origin: origin.into(), what })?;
         let engine = Engine::new(&f.ged, &f.prototypes)?;
         Ok(Codebook {
             ged: f.ged,
@@ -146,6 +186,7 @@ impl Codebook {
             d_bar: f.d_bar,
             references: f.references,
             training: f.training,
+            signature: f.signature,
             engine,
         })
     }

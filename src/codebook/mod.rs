@@ -123,6 +123,12 @@ pub struct ReferenceSequence {
     pub times: Vec<f64>,
     /// Projected embedding of each key frame (for alignment over embeddings).
     pub embeddings: Vec<Vec<f64>>,
+    /// Strain signature of every frame (library file version 2; empty in version 1 files).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub signatures: Vec<Vec<f64>>,
+    /// Frame index of each signature.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub signature_frames: Vec<u64>,
 }
 
 /// The label of one graph.
@@ -201,6 +207,9 @@ pub struct Codebook {
     /// What training saw.
     pub training: TrainingStats,
     engine: Engine,
+    /// The signature settings the references' signatures were made with (`None`: no signatures, e.g. a
+    /// version 1 file).
+    pub signature: Option<crate::config::SignatureSettings>,
 }
 
 impl PartialEq for Codebook {
@@ -214,6 +223,7 @@ impl PartialEq for Codebook {
             && self.d_bar.to_bits() == o.d_bar.to_bits()
             && self.references == o.references
             && self.training == o.training
+            && self.signature == o.signature
     }
 }
 
@@ -298,6 +308,8 @@ impl Codebook {
                 frames: s.frames.clone(),
                 times: s.times.clone(),
                 embeddings: classes.iter().map(|&c| projected[c].clone()).collect(),
+                signatures: Vec::new(),
+                signature_frames: Vec::new(),
             });
         }
         let prototypes: Vec<KeyFrameGraph> = emb.prototype_graphs.iter().map(|&i| graphs[i].clone()).collect();
@@ -312,6 +324,7 @@ impl Codebook {
             d_bar,
             references,
             training: TrainingStats { graphs: graphs.len(), distinct_graphs: emb.set.len(), cache: emb.stats },
+            signature: None,
             engine,
         })
     }

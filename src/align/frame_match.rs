@@ -1,0 +1,216 @@
+//! The per-frame live matcher (issue 10): every live frame's signature updates the subsequence alignment
+//! ([`LiveSubsequence`]) against every reference in O(|reference|), and a `match` event is due every
+//! `matching.every` frames and whenever the best reference changes.
+//!
+//! The references' signatures are held once, transposed (bin-major, `f32`), so the distances from a live
+//! frame to all of a reference's frames are one vectorisable pass per bin. Memory is flat in the stream's
+//! length: one column per reference and a bounded ring of recent frame indices.
+//!
+//! This module owns the matching state; it builds [`Event::Match`] values but does no I/O.
+
+use std::collections::VecDeque;
+use std::sync::Arc;
+
+use serde::{Deserialize, Serialize};
+
+use super::dtw::{LiveSubsequence, SubsequenceMatch};
+use crate::events::{Event, MatchEntry};
+
+/// How many recent live frame indices are kept to report where a match starts (older starts are reported
+/// without live frames).
+const FRAME_RING: usize = 4096;
+
+/// One reference's signatures, ready for matching.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SignatureReference {
+    /// Name.
+    pub name: String,
+    /// Frame index of each signature.
+    pub frames: Vec<u64>,
+    /// Bin-major signatures: `data[b * len + j]` is bin `b` of frame `j`.
+    data: Vec<f32>,
+    len: usize,
+}
+
+impl SignatureReference {
+    /// A reference from per-frame signatures (all of `bins` values) and their frame indices.
+    pub fn new(name: String, frames: Vec<u64>, signatures: &[Vec<f64>], bins: usize) -> Self {
+        let len = signatures.len();
+        let mut data = vec![0.0f32; bins * len];
+        for (j, s) in signatures.iter().enumerate() {
+            for (b, &x) in s.iter().take(bins).enumerate() {
+                data[b * len + j] = x as f32;
+            }
+        }
+        Self { name, frames, data, len }
+    }
+
+    /// Number of frames.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// Whether it has no frame.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// Euclidean distances from `signature` to every frame, into `out` (`f32` arithmetic).
+    pub fn distances(&self, signature: &[f32], sq: &mut Vec<f32>, out: &mut [f64]) {
+        let len = self.len;
+        sq.clear();
+        sq.resize(len, 0.0);
+        for (b, &q) in signature.iter().enumerate() {
+            let row = &self.data[b * len..(b + 1) * len];
+            for (s, &r) in sq.iter_mut().zip(row) {
+                let d = q - r;
+                *s += d * d;
+            }
+        }
+        for (o, &s) in out.iter_mut().zip(sq.iter()) {
+            *o = s.sqrt() as f64;
+        }
+    }
+}
+
+/// The per-frame matcher.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct FrameMatcher {
+    /// The references (not checkpointed: they come from the library file, see [`FrameMatcher::attach`]).
+    #[serde(skip)]
+    references: Arc<Vec<SignatureReference>>,
+    states: Vec<LiveSubsequence>,
+    every: u64,
+    top: usize,
+    since: u64,
+    last_best: Option<usize>,
+    recent: VecDeque<u64>,
+    pushed: u64,
+    #[serde(skip)]
+    query: Vec<f32>,
+    #[serde(skip)]
+    sq: Vec<f32>,
+    #[serde(skip)]
+    dist: Vec<f64>,
+    #[serde(skip)]
+    scores: Vec<(usize, SubsequenceMatch)>,
+}
+
+impl FrameMatcher {
+    /// A matcher against `references`, forgetting by `decay` per frame, an event every `every` frames
+    /// (and on a change of best) listing the `top` best.
+    pub fn new(references: Arc<Vec<SignatureReference>>, decay: f64, every: u64, top: usize) -> Self {
+        let states = references.iter().map(|r| LiveSubsequence::new(r.len(), decay)).collect();
+        Self {
+            references,
+            states,
+            every: every.max(1),
+            top: top.max(1),
+            since: 0,
+            last_best: None,
+            recent: VecDeque::new(),
+            pushed: 0,
+            query: Vec::new(),
+            sq: Vec::new(),
+            dist: Vec::new(),
+            scores: Vec::new(),
+        }
+    }
+
+    /// Re-attaches the references after a checkpoint was loaded (they must be the same references).
+    pub fn attach(&mut self, references: Arc<Vec<SignatureReference>>) {
+        self.references = references;
+    }
+
+    /// Updates every reference's alignment with live frame `frame` (time `time`) of signature `signature`
+    /// and returns the match event, if one is due.
+    pub fn push(&mut self, frame: u64, time: f64, signature: &[f64]) -> Option<Event> {
+        self.query.clear();
+        self.query.extend(signature.iter().map(|&x| x as f32));
+        self.scores.clear();
+        for (i, (r, state)) in self.references.iter().zip(self.states.iter_mut()).enumerate() {
+            self.dist.resize(r.len(), 0.0);
+            r.distances(&self.query, &mut self.sq, &mut self.dist);
+            if let Some(m) = state.push(&self.dist) {
+                self.scores.push((i, m));
+            }
+        }
+        let position = self.pushed;
+        self.pushed += 1;
+        self.recent.push_back(frame);
+        if self.recent.len() > FRAME_RING {
+            self.recent.pop_front();
+        }
+        // Best first: lowest decayed cost (every reference has the same weight), ties to the lower index.
+        self.scores.sort_by(|a, b| a.1.cost.total_cmp(&b.1.cost).then(a.0.cmp(&b.0)));
+        let best = self.scores.first().map(|s| s.0);
+        self.since += 1;
+        let changed = best != self.last_best;
+        if !changed && self.since < self.every {
+            return None;
+        }
+        self.since = 0;
+        self.last_best = best;
+        let oldest = position + 1 - self.recent.len() as u64;
+        let live_frame = |p: usize| {
+            let p = p as u64;
+            (p >= oldest).then(|| self.recent[(p - oldest) as usize])
+        };
+        let entries: Vec<MatchEntry> = self
+            .scores
+            .iter()
+            .take(self.top)
+            .map(|(i, m)| {
+                let r = &self.references[*i];
+                let rf = |j: usize| r.frames.get(j).copied().unwrap_or(j as u64);
+                MatchEntry {
+                    reference: r.name.clone(),
+                    delta: m.cost / m.weight,
+                    rho: m.rho(),
+                    live_frames: live_frame(m.live_start).map(|f| [f, frame]),
+                    reference_frames: Some([rf(m.ref_start), rf(m.ref_end)]),
+                }
+            })
+            .collect();
+        let window = self.scores.first().map_or(0, |(_, m)| (position - m.live_start as u64 + 1) as u32);
+        Some(Event::Match { frame, time, window, best: entries, metric: Some("signature".into()) })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn transposed_distances_match_the_plain_ones() {
+        let sigs = vec![vec![1.0, 0.0, 0.0], vec![0.0, 0.6, 0.8], vec![0.0, 0.0, 1.0]];
+        let r = SignatureReference::new("r".into(), vec![0, 1, 2], &sigs, 3);
+        let q = [0.0f32, 0.8, 0.6];
+        let mut out = vec![0.0; 3];
+        r.distances(&q, &mut Vec::new(), &mut out);
+        for (j, s) in sigs.iter().enumerate() {
+            let plain = super::super::dtw::frame_distance(&[0.0, 0.8, 0.6], s);
+            assert!((out[j] - plain).abs() < 1e-6, "{j}: {} vs {plain}", out[j]);
+        }
+    }
+
+    #[test]
+    fn events_every_n_frames_and_on_change() {
+        let a = SignatureReference::new("a".into(), vec![0, 1], &[vec![1.0, 0.0], vec![1.0, 0.0]], 2);
+        let b = SignatureReference::new("b".into(), vec![0, 1], &[vec![0.0, 1.0], vec![0.0, 1.0]], 2);
+        let mut m = FrameMatcher::new(Arc::new(vec![a, b]), 0.9, 3, 2);
+        let mut names = Vec::new();
+        for (f, s) in [[1.0, 0.0], [1.0, 0.0], [1.0, 0.0], [1.0, 0.0], [0.0, 1.0], [0.0, 1.0], [0.0, 1.0]]
+            .iter()
+            .enumerate()
+        {
+            if let Some(Event::Match { best, .. }) = m.push(f as u64, 0.0, s) {
+                names.push((f, best[0].reference.clone()));
+            }
+        }
+        // Frame 0 (first best), frame 3 (every 3), then the switch to b, then every 3 from there.
+        assert_eq!(names[0], (0, "a".to_string()));
+        assert_eq!(names[1], (3, "a".to_string()));
+        assert!(names[2].1 == "b" && names[2].0 <= 6, "{names:?}");
+    }
+}
