@@ -16,7 +16,16 @@ use strainmatch::render;
 #[derive(Args)]
 pub struct EvalArgs {
     /// A folder holding one folder per class, each holding sequences (directories of frames or .pc2 files).
-    root: PathBuf,
+    #[arg(required_unless_present = "invariance")]
+    root: Option<PathBuf>,
+    /// Instead of ROOT: the invariance suite on these recordings (rigid copy, 1-to-4 subdivision, half and
+    /// double speed, another phase, reversal, 0.01 % and 0.1 % vertex noise, 30 → 24 fps): ρ of each variant
+    /// against the original, and whether it is above every --distractor.
+    #[arg(long, num_args = 1.., value_name = "SEQ", conflicts_with = "root")]
+    invariance: Vec<PathBuf>,
+    /// Recordings the invariance variants must outrank (repeatable).
+    #[arg(long, value_name = "SEQ")]
+    distractor: Vec<PathBuf>,
     /// Write the whole report (matrix, per class, per sequence, the configuration) as JSON.
     #[arg(long, value_name = "F.json")]
     json: Option<PathBuf>,
@@ -47,8 +56,20 @@ pub struct EvalArgs {
 /// Runs `strainmatch eval`.
 pub fn run(args: EvalArgs) -> Result<()> {
     let config = strainmatch::config::Config::load(args.config.as_deref(), &args.set)?;
+    let Some(root) = &args.root else {
+        let report = strainmatch::invariance::run_invariance(&args.invariance, &args.distractor, &config)?;
+        let text = report.to_text();
+        match &args.text {
+            Some(p) => fs::write(p, &text).with_context(|| format!("writing {}", p.display()))?,
+            None => std::io::stdout().lock().write_all(text.as_bytes())?,
+        }
+        if let Some(p) = &args.json {
+            fs::write(p, serde_json::to_string_pretty(&report)?).with_context(|| format!("writing {}", p.display()))?;
+        }
+        return Ok(());
+    };
     let options = EvalOptions { stages: args.stages, focus: args.focus.clone() };
-    let report = evaluate(&args.root, &config, &options, &|_, _| {})?;
+    let report = evaluate(root, &config, &options, &|_, _| {})?;
     let text = report.to_text();
     match &args.text {
         Some(p) => fs::write(p, &text).with_context(|| format!("writing {}", p.display()))?,

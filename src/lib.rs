@@ -16,6 +16,7 @@ pub mod demo;
 pub mod eval;
 pub mod events;
 pub mod graph;
+pub mod invariance;
 pub mod io;
 pub mod labels;
 pub mod math;
