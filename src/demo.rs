@@ -18,7 +18,7 @@ use crate::synth::{MotionKind, MotionParams, Shape, SynthSequence, concatenate, 
 /// Settings the demo applies before the user's `--set` overrides: a short live window, so that the view
 /// follows a change of motion within a few key frames (with everything since the start in the window, the
 /// first motion's alignment would keep its score).
-pub const DEMO_OVERRIDES: [&str; 1] = ["matching.window=6"];
+pub const DEMO_OVERRIDES: [&str; 2] = ["matching.window=6", "signature.live_decay=0.9"];
 
 /// One library motion of the demo.
 #[derive(Debug, Clone)]
@@ -107,8 +107,22 @@ impl DemoResult {
             .collect()
     }
 
-    /// How many key frames after the change the best match first belongs to the second motion's class
-    /// and stays there to the end (`None` if it never does).
+    /// Frames after the change until the best match belongs to the second motion's class and stays there
+    /// to the end: the frame of the first match event of that final run minus the change frame (`None` if
+    /// it never switches).
+    pub fn switch_frames(&self) -> Option<u64> {
+        let after: Vec<_> = self.best_over_time().into_iter().filter(|(f, _, _)| *f > self.change_frame).collect();
+        let target = &self.live_classes.1;
+        let first_right = match after.iter().rposition(|(_, r, _)| class_of(r) != target) {
+            None => 0,
+            Some(i) => i + 1,
+        };
+        after.get(first_right).map(|(f, _, _)| f - self.change_frame)
+    }
+
+    /// How many match events after the change the best match first belongs to the second motion's class
+    /// and stays there to the end (`None` if it never does); with per-frame matching (metric `signature`,
+    /// `matching.every = 1`) every frame has one.
     pub fn switch_latency(&self) -> Option<usize> {
         let after: Vec<_> = self.best_over_time().into_iter().filter(|(f, _, _)| *f > self.change_frame).collect();
         let target = &self.live_classes.1;
@@ -141,6 +155,11 @@ pub fn run_demo(config: &Config, on_event: &mut dyn FnMut(&Event)) -> Result<Dem
         .map_err(|error| BatchError::Topology { path: "demo live sequence".into(), error })?;
     let mut pipeline = Pipeline::new(&topology, config)?;
     pipeline.set_post(PostStage::with_codebook(codebook.clone(), config)?);
+    if config.metric != "paper" {
+        let matcher = crate::batch::frame_matcher(&codebook, config)
+            .map_err(|e| BatchError::NoFrames(format!("demo library: {e}")))?;
+        pipeline.set_frame_matcher(matcher);
+    }
     let inputs = inputs_from_positions("live", &live.frames, config.input.fps);
     let mut live_events = Vec::new();
     run_threaded(pipeline, inputs.collect::<Vec<_>>(), 8, |e| {

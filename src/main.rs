@@ -642,9 +642,9 @@ fn cmd_demo(args: DemoArgs) -> Result<()> {
         "\nthe motion changed at frame {}; the live view switched to {} {}.",
         result.change_frame,
         result.live_classes.1,
-        match latency {
-            Some(k) => format!("after {k} key frame(s)"),
-            None => "not at all".into(),
+        match (latency, result.switch_frames()) {
+            (Some(k), Some(f)) => format!("after {f} frame(s), {k} match event(s)"),
+            _ => "not at all".into(),
         }
     );
     eprintln!(
@@ -850,7 +850,13 @@ fn run_live(
     let LiveStart { codebook, fingerprint, pipeline, mut writer, consumed, .. } = start;
     let mut early = Vec::new();
     let (pipeline, first) = match pipeline {
-        Some(p) => (p, None),
+        Some(mut p) => {
+            // A resumed per-frame matcher gets its references back from the library.
+            if let (Some(cb), Some(m)) = (&codebook, p.segments_mut().frame_matcher_mut()) {
+                m.attach(strainmatch::batch::signature_references(cb, config)?);
+            }
+            (p, None)
+        }
         None => {
             let first = loop {
                 match source.next_item() {
@@ -867,6 +873,9 @@ fn run_live(
             let mut pipeline = Pipeline::new(&topology, config)?;
             if let Some(cb) = &codebook {
                 pipeline.set_post(PostStage::with_codebook(cb.clone(), config)?);
+                if config.metric != "paper" {
+                    pipeline.set_frame_matcher(strainmatch::batch::frame_matcher(cb, config)?);
+                }
             }
             (pipeline, Some(first))
         }

@@ -29,14 +29,35 @@ fn live_view_switches_to_the_second_motion_within_a_few_key_frames() {
     let right = before.iter().filter(|(_, r, _)| class_of(r) == result.live_classes.0).count();
     assert!(2 * right > before.len(), "before the change: {before:?}");
     let latency = result.switch_latency().expect("the live view switches to the second motion");
-    assert!(latency <= 4, "switched after {latency} key frames: {best:?}");
+    let frames = result.switch_frames().expect("the live view switches to the second motion");
+    eprintln!("switched {frames} frames ({latency} match events) after the change");
+    // Issue 10: per-frame matching on signatures switches within 10 frames of the change.
+    assert!(frames <= 10, "switched after {frames} frames: {best:?}");
     let keys = result.live_events.iter().filter(|e| matches!(e, Event::KeyFrame(k) if k.label.is_some())).count();
     assert!(keys >= 6, "labelled key frames: {keys}");
 }
 
 #[test]
+fn paper_metric_live_view_switches_within_a_few_key_frames() {
+    let mut config = demo_config();
+    config.metric = "paper".into();
+    let result = run_demo(&config, &mut |_| {}).unwrap();
+    let latency = result.switch_latency().expect("the live view switches to the second motion");
+    assert!(latency <= 4, "switched after {latency} key frames");
+    assert!(result.live_events.iter().all(|e| !matches!(e, Event::Match { metric: Some(_), .. })));
+}
+
+#[test]
 fn library_similarity_is_higher_within_a_motion_than_between() {
-    let result = run_demo(&demo_config(), &mut |_| {}).unwrap();
+    for metric in ["paper", "fused"] {
+        library_similarity_separates_motions(metric);
+    }
+}
+
+fn library_similarity_separates_motions(metric: &str) {
+    let mut config = demo_config();
+    config.metric = metric.into();
+    let result = run_demo(&config, &mut |_| {}).unwrap();
     let r = &result.similarity;
     let (mut within, mut between) = (Vec::new(), Vec::new());
     for i in 0..r.names.len() {
@@ -49,6 +70,6 @@ fn library_similarity_is_higher_within_a_motion_than_between() {
         }
     }
     let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
-    eprintln!("within {:.3} between {:.3}", mean(&within), mean(&between));
+    eprintln!("{metric}: within {:.3} between {:.3}", mean(&within), mean(&between));
     assert!(mean(&within) > mean(&between) + 0.05, "within {} vs between {}", mean(&within), mean(&between));
 }
