@@ -9,7 +9,7 @@
 //! puts all the mass in the first bin.
 //!
 //! Options (`[signature]`): speed normalisation by the running area-weighted mean strain (`speed =
-//! "running"`), strain against the frame `lag` steps back (lifts the motion above per-frame vertex noise),
+//! "running"`, the mean floored at `10^log_min` so that a rigid motion's round-off stays in the first bin), strain against the frame `lag` steps back (lifts the motion above per-frame vertex noise),
 //! and 1-ring smoothing of the strain before the histogram.
 //!
 //! This module owns the [`SignatureStage`] (a synchronous state machine, no I/O) and the histogram
@@ -166,8 +166,11 @@ impl SignatureStage {
                 self.area += areas.iter().sum::<f64>();
             }
             let mean = if self.area > 0.0 { self.strain_area / self.area } else { 0.0 };
-            if mean > 0.0 && mean.is_finite() {
-                scale = 1.0 / mean;
+            // Floored at the lowest bin's edge, so that the round-off of a rigid motion (e ≈ 1e-16, mean
+            // as small) is not blown up into a full-scale signature.
+            let floor = 10f64.powf(self.bins.log_min);
+            if mean.is_finite() {
+                scale = 1.0 / mean.max(floor);
             }
         }
         self.frames += 1;

@@ -101,6 +101,7 @@ fn preset_paper_sets_the_paper_keys_and_explicit_keys_still_win() {
     assert_eq!(paper.alignment.normalize, "geometric");
     assert_eq!(paper.codebook.mode, "library");
     assert_eq!(paper.labels.smoothing, 0);
+    assert_eq!(paper.metric, "paper");
     // DESIGN's documented defaults stay.
     assert_eq!(paper.labels.sigma, d.labels.sigma);
     assert_eq!(paper.segments, d.segments);
