@@ -196,6 +196,9 @@ struct SegmentArgs {
     /// Excess strain, frames × triangles, f64 NPY.
     #[arg(long, value_name = "F.npy")]
     dump_strain: Option<PathBuf>,
+    /// Strain signatures (`[signature]`), frames × bins, f64 NPY.
+    #[arg(long, value_name = "F.npy")]
+    dump_signature: Option<PathBuf>,
     /// Labels (1 = deformed), frames × triangles, u8 NPY.
     #[arg(long, value_name = "F.npy")]
     dump_labels: Option<PathBuf>,
@@ -400,6 +403,11 @@ fn cmd_segment(args: SegmentArgs) -> Result<()> {
     if let Some(p) = &args.dump_strain {
         let flat: Vec<f64> = run.strain.iter().flatten().copied().collect();
         strainmatch::io::npy::write_npy_f64(p, rows, n, &flat).with_context(|| format!("writing {}", p.display()))?;
+    }
+    if let Some(p) = &args.dump_signature {
+        let flat: Vec<f64> = run.signatures.iter().flatten().copied().collect();
+        strainmatch::io::npy::write_npy_f64(p, rows, config.signature.bins, &flat)
+            .with_context(|| format!("writing {}", p.display()))?;
     }
     let as_u8 = |m: &[Vec<bool>]| -> Vec<u8> { m.iter().flatten().map(|&b| b as u8).collect() };
     if let Some(p) = &args.dump_labels {
