@@ -67,12 +67,43 @@ impl Bins {
     }
 }
 
+/// Bin indices of `strain[t] · scale` into `out` (the vectorisable pass: no branch, no libm call).
+#[inline(always)]
+fn bin_indices_body(strain: &[f64], scale: f64, bins: &Bins, out: &mut [u32]) {
+    let width = (bins.log_max - bins.log_min) / bins.count as f64;
+    let (a, b) = (LOG10_2 / width, bins.log_min / width);
+    let top = (bins.count - 1) as f64;
+    for (o, &e) in out.iter_mut().zip(strain) {
+        let x = fast_log2(e * scale) * a - b;
+        // NaN fails both comparisons and becomes 0 through the saturating cast.
+        *o = x.clamp(0.0, top) as u32;
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn bin_indices_avx2(strain: &[f64], scale: f64, bins: &Bins, out: &mut [u32]) {
+    bin_indices_body(strain, scale, bins, out)
+}
+
+fn bin_indices(strain: &[f64], scale: f64, bins: &Bins, out: &mut [u32]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2, checked just above.
+            return unsafe { bin_indices_avx2(strain, scale, bins, out) };
+        }
+    }
+    bin_indices_body(strain, scale, bins, out)
+}
+
 /// The signature of one frame: `out[b] = √(area in bin b / total area)` of strain `strain[t] · scale`.
 /// All mass goes to the first bin when the total area is 0.
 pub fn signature_of(strain: &[f64], areas: &[f64], scale: f64, bins: &Bins, scratch: &mut Vec<u32>, out: &mut [f64]) {
     debug_assert_eq!(out.len(), bins.count);
     scratch.clear();
-    scratch.extend(strain.iter().map(|&e| bins.index(e * scale) as u32));
+    scratch.resize(strain.len(), 0);
+    bin_indices(strain, scale, bins, scratch);
     out.iter_mut().for_each(|x| *x = 0.0);
     let mut total = 0.0;
     for (&b, &a) in scratch.iter().zip(areas) {

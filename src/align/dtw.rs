@@ -161,25 +161,23 @@ impl SubsequenceMatch {
     }
 }
 
-/// One cell of the live column: cost and where its path started.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-struct Cell {
-    cost: f64,
-    live_start: usize,
-    ref_start: usize,
-}
-
-/// The best predecessor among `(cost, live_start, ref_start)` candidates: lowest cost, ties to the
-/// earliest candidate in the order given (stay, step 1, step 2, background).
+/// The predecessor rule shared by [`subsequence_dtw`] and [`LiveSubsequence`]: among the previous
+/// frame's cells `stay = j`, `one = j − 1`, `two = j − 2` (raw costs, ties to the earlier in that order),
+/// the cheapest, discounted by `decay`; a fresh start (`fresh`, the discounted background) wins only if
+/// strictly cheaper. Returns the chosen cost and the index of the chosen candidate (0, 1, 2, or 3 = fresh).
 #[inline(always)]
-fn best_of(cands: [Cell; 4]) -> Cell {
-    let mut b = cands[0];
-    for c in &cands[1..] {
-        if c.cost < b.cost {
-            b = *c;
-        }
+fn predecessor(stay: f64, one: f64, two: f64, fresh: f64, decay: f64) -> (f64, u8) {
+    let (mut best, mut which) = (stay, 0u8);
+    if one < best {
+        best = one;
+        which = 1;
     }
-    b
+    if two < best {
+        best = two;
+        which = 2;
+    }
+    let best = decay * best;
+    if fresh < best { (fresh, 3) } else { (best, which) }
 }
 
 /// The subsequence alignment of `live` against `reference` from scratch (O(n·m), the plain definition the
@@ -190,23 +188,21 @@ pub fn subsequence_dtw(live: &[Vec<f64>], reference: &[Vec<f64>], decay: f64) ->
     if n == 0 || m == 0 {
         return None;
     }
-    let inf = Cell { cost: f64::INFINITY, live_start: 0, ref_start: 0 };
-    let mut grid = vec![vec![inf; m]; n];
+    // grid[t][j] = (cost, live start, reference start) of the best path ending at (t, j).
+    let mut grid = vec![vec![(f64::INFINITY, 0usize, 0usize); m]; n];
     let mut background = 0.0;
     let mut weight = 0.0;
     for t in 0..n {
         for j in 0..m {
             let d = frame_distance(&live[t], &reference[j]);
-            let at = |jj: Option<usize>| match (t.checked_sub(1), jj) {
-                (Some(tp), Some(jj)) => {
-                    let c = grid[tp][jj];
-                    Cell { cost: decay * c.cost, ..c }
-                }
-                _ => inf,
+            let prev = |jj: Option<usize>| match (t.checked_sub(1), jj) {
+                (Some(tp), Some(jj)) => grid[tp][jj],
+                _ => (f64::INFINITY, 0, 0),
             };
-            let fresh = Cell { cost: decay * background, live_start: t, ref_start: j };
-            let p = best_of([at(Some(j)), at(j.checked_sub(1)), at(j.checked_sub(2)), fresh]);
-            grid[t][j] = Cell { cost: p.cost + d, ..p };
+            let cands = [prev(Some(j)), prev(j.checked_sub(1)), prev(j.checked_sub(2))];
+            let (cost, which) = predecessor(cands[0].0, cands[1].0, cands[2].0, decay * background, decay);
+            let (live_start, ref_start) = if which == 3 { (t, j) } else { (cands[which as usize].1, cands[which as usize].2) };
+            grid[t][j] = (cost + d, live_start, ref_start);
         }
         background = BACKGROUND + decay * background;
         weight = 1.0 + decay * weight;
@@ -214,22 +210,22 @@ pub fn subsequence_dtw(live: &[Vec<f64>], reference: &[Vec<f64>], decay: f64) ->
     let (ref_end, best) = grid[n - 1]
         .iter()
         .enumerate()
-        .fold((0, inf), |(bj, b), (j, c)| if c.cost < b.cost { (j, *c) } else { (bj, b) });
-    Some(SubsequenceMatch {
-        cost: best.cost,
-        weight,
-        live_start: best.live_start,
-        ref_start: best.ref_start,
-        ref_end,
-    })
+        .fold((0, grid[n - 1][0]), |(bj, b), (j, c)| if c.0 < b.0 { (j, *c) } else { (bj, b) });
+    Some(SubsequenceMatch { cost: best.0, weight, live_start: best.1, ref_start: best.2, ref_end })
 }
 
+/// Cells before the reference's first frame (always infinite), so that the update has no edge cases.
+const PAD: usize = 2;
+
 /// The live subsequence alignment against one reference: one column of [`subsequence_dtw`], updated per
-/// live frame in O(|reference|) time and memory.
+/// live frame in O(|reference|) time and memory (structure of arrays, branch-free selection).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct LiveSubsequence {
     decay: f64,
-    column: Vec<Cell>,
+    /// Cost per reference frame, after `PAD` infinite cells.
+    cost: Vec<f64>,
+    /// Where each cell's path starts: live frame in the high 32 bits, reference frame in the low 32.
+    start: Vec<u64>,
     background: f64,
     weight: f64,
     pushed: usize,
@@ -238,8 +234,14 @@ pub struct LiveSubsequence {
 impl LiveSubsequence {
     /// An empty alignment against a reference of `len` frames.
     pub fn new(len: usize, decay: f64) -> Self {
-        let inf = Cell { cost: f64::INFINITY, live_start: 0, ref_start: 0 };
-        Self { decay, column: vec![inf; len], background: 0.0, weight: 0.0, pushed: 0 }
+        Self {
+            decay,
+            cost: vec![f64::INFINITY; len + PAD],
+            start: vec![0; len + PAD],
+            background: 0.0,
+            weight: 0.0,
+            pushed: 0,
+        }
     }
 
     /// Live frames pushed so far.
@@ -250,41 +252,39 @@ impl LiveSubsequence {
     /// Takes the next live frame, given its distance to every reference frame (`distances[j]`), and
     /// returns the best match ending at it (`None` for an empty reference).
     pub fn push(&mut self, distances: &[f64]) -> Option<SubsequenceMatch> {
-        let m = self.column.len();
+        let m = self.cost.len() - PAD;
         debug_assert_eq!(distances.len(), m);
-        let t = self.pushed;
+        let t = (self.pushed as u64) << 32;
         let g = self.decay;
-        let fresh_cost = g * self.background;
-        let mut best: Option<(usize, Cell)> = None;
-        // Right to left, so that column[j − 1] and column[j − 2] still hold the previous frame.
+        let fresh = g * self.background;
+        let (cost, start) = (&mut self.cost, &mut self.start);
+        let (mut best_cost, mut best_j) = (f64::INFINITY, usize::MAX);
+        // Right to left, so that cells j − 1 and j − 2 still hold the previous frame.
         for j in (0..m).rev() {
-            let prev = |jj: usize| {
-                let c = self.column[jj];
-                Cell { cost: g * c.cost, ..c }
-            };
-            let inf = Cell { cost: f64::INFINITY, live_start: 0, ref_start: 0 };
-            let (stay, one, two) = if t == 0 {
-                (inf, inf, inf)
-            } else {
-                (prev(j), if j >= 1 { prev(j - 1) } else { inf }, if j >= 2 { prev(j - 2) } else { inf })
-            };
-            let p = best_of([stay, one, two, Cell { cost: fresh_cost, live_start: t, ref_start: j }]);
-            let cell = Cell { cost: p.cost + distances[j], ..p };
-            self.column[j] = cell;
+            let k = j + PAD;
+            let (c, which) = predecessor(cost[k], cost[k - 1], cost[k - 2], fresh, g);
+            let from = start[k - (which.min(2) as usize)];
+            let s = if which == 3 { t | j as u64 } else { from };
+            let c = c + distances[j];
+            cost[k] = c;
+            start[k] = s;
             // Ties to the lowest j, as the batch fold.
-            if best.is_none_or(|(_, b)| cell.cost <= b.cost) {
-                best = Some((j, cell));
-            }
+            let better = c <= best_cost;
+            best_cost = if better { c } else { best_cost };
+            best_j = if better { j } else { best_j };
         }
         self.background = BACKGROUND + g * self.background;
         self.weight = 1.0 + g * self.weight;
         self.pushed += 1;
-        best.map(|(ref_end, c)| SubsequenceMatch {
-            cost: c.cost,
-            weight: self.weight,
-            live_start: c.live_start,
-            ref_start: c.ref_start,
-            ref_end,
+        (best_j != usize::MAX).then(|| {
+            let s = start[best_j + PAD];
+            SubsequenceMatch {
+                cost: best_cost,
+                weight: self.weight,
+                live_start: (s >> 32) as usize,
+                ref_start: (s & 0xffff_ffff) as usize,
+                ref_end: best_j,
+            }
         })
     }
 }

@@ -2,8 +2,9 @@
 //! ([`LiveSubsequence`]) against every reference in O(|reference|), and a `match` event is due every
 //! `matching.every` frames and whenever the best reference changes.
 //!
-//! The references' signatures are held once, transposed (bin-major, `f32`), so the distances from a live
-//! frame to all of a reference's frames are one vectorisable pass per bin. Memory is flat in the stream's
+//! The references' signatures are held once, transposed (bin-major) and quantised to a byte per bin, so
+//! the distances from a live frame to all of a reference's frames are one vectorisable integer pass per
+//! bin over a quarter of the memory `f32` would need (the pass is bound by memory bandwidth). Memory is flat in the stream's
 //! length: one column per reference and a bounded ring of recent frame indices.
 //!
 //! This module owns the matching state; it builds [`Event::Match`] values but does no I/O.
@@ -20,6 +21,17 @@ use crate::events::{Event, MatchEntry};
 /// without live frames).
 const FRAME_RING: usize = 4096;
 
+/// Quantisation steps of a signature value in [0, 1] (one byte per bin: the live pass over 1,000
+/// references of 300 frames reads 7 MB per frame instead of 29 MB as `f32`, and is bound by that; the
+/// distance error is at most √bins / (2·255), about 0.01 for 24 bins, typically a fifth of that).
+const LEVELS: f64 = 255.0;
+
+/// A signature value as a byte.
+#[inline]
+fn quantise(x: f64) -> u8 {
+    (x.clamp(0.0, 1.0) * LEVELS).round() as u8
+}
+
 /// One reference's signatures, ready for matching.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SignatureReference {
@@ -27,8 +39,8 @@ pub struct SignatureReference {
     pub name: String,
     /// Frame index of each signature.
     pub frames: Vec<u64>,
-    /// Bin-major signatures: `data[b * len + j]` is bin `b` of frame `j`.
-    data: Vec<f32>,
+    /// Bin-major quantised signatures: `data[b * len + j]` is bin `b` of frame `j`.
+    data: Vec<u8>,
     len: usize,
 }
 
@@ -36,10 +48,10 @@ impl SignatureReference {
     /// A reference from per-frame signatures (all of `bins` values) and their frame indices.
     pub fn new(name: String, frames: Vec<u64>, signatures: &[Vec<f64>], bins: usize) -> Self {
         let len = signatures.len();
-        let mut data = vec![0.0f32; bins * len];
+        let mut data = vec![0u8; bins * len];
         for (j, s) in signatures.iter().enumerate() {
             for (b, &x) in s.iter().take(bins).enumerate() {
-                data[b * len + j] = x as f32;
+                data[b * len + j] = quantise(x);
             }
         }
         Self { name, frames, data, len }
@@ -55,22 +67,43 @@ impl SignatureReference {
         self.len == 0
     }
 
-    /// Euclidean distances from `signature` to every frame, into `out` (`f32` arithmetic).
-    pub fn distances(&self, signature: &[f32], sq: &mut Vec<f32>, out: &mut [f64]) {
-        let len = self.len;
+    /// Euclidean distances from the quantised `signature` to every frame, into `out` (integer arithmetic
+    /// on the quantised values).
+    pub fn distances(&self, signature: &[u8], sq: &mut Vec<u32>, out: &mut [f64]) {
         sq.clear();
-        sq.resize(len, 0.0);
-        for (b, &q) in signature.iter().enumerate() {
-            let row = &self.data[b * len..(b + 1) * len];
-            for (s, &r) in sq.iter_mut().zip(row) {
-                let d = q - r;
-                *s += d * d;
+        sq.resize(self.len, 0);
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::is_x86_feature_detected!("avx2") {
+                // SAFETY: the CPU supports AVX2, checked just above.
+                return unsafe { distances_avx2(&self.data, self.len, signature, sq, out) };
             }
         }
-        for (o, &s) in out.iter_mut().zip(sq.iter()) {
-            *o = s.sqrt() as f64;
+        distances_body(&self.data, self.len, signature, sq, out)
+    }
+}
+
+/// The distance pass: per bin, one sweep over the reference's frames (vectorises; integer arithmetic, so
+/// the AVX2 copy gives the same results).
+#[inline(always)]
+fn distances_body(data: &[u8], len: usize, signature: &[u8], sq: &mut [u32], out: &mut [f64]) {
+    for (b, &q) in signature.iter().enumerate() {
+        let row = &data[b * len..(b + 1) * len];
+        let q = q as i32;
+        for (s, &r) in sq.iter_mut().zip(row) {
+            let d = q - r as i32;
+            *s += (d * d) as u32;
         }
     }
+    for (o, &s) in out.iter_mut().zip(sq.iter()) {
+        *o = (s as f64).sqrt() * (1.0 / LEVELS);
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn distances_avx2(data: &[u8], len: usize, signature: &[u8], sq: &mut [u32], out: &mut [f64]) {
+    distances_body(data, len, signature, sq, out)
 }
 
 /// The per-frame matcher.
@@ -87,9 +120,9 @@ pub struct FrameMatcher {
     recent: VecDeque<u64>,
     pushed: u64,
     #[serde(skip)]
-    query: Vec<f32>,
+    query: Vec<u8>,
     #[serde(skip)]
-    sq: Vec<f32>,
+    sq: Vec<u32>,
     #[serde(skip)]
     dist: Vec<f64>,
     #[serde(skip)]
@@ -126,7 +159,7 @@ impl FrameMatcher {
     /// and returns the match event, if one is due.
     pub fn push(&mut self, frame: u64, time: f64, signature: &[f64]) -> Option<Event> {
         self.query.clear();
-        self.query.extend(signature.iter().map(|&x| x as f32));
+        self.query.extend(signature.iter().map(|&x| quantise(x)));
         self.scores.clear();
         for (i, (r, state)) in self.references.iter().zip(self.states.iter_mut()).enumerate() {
             self.dist.resize(r.len(), 0.0);
@@ -185,12 +218,13 @@ mod tests {
     fn transposed_distances_match_the_plain_ones() {
         let sigs = vec![vec![1.0, 0.0, 0.0], vec![0.0, 0.6, 0.8], vec![0.0, 0.0, 1.0]];
         let r = SignatureReference::new("r".into(), vec![0, 1, 2], &sigs, 3);
-        let q = [0.0f32, 0.8, 0.6];
+        let q = [0.0, 0.8, 0.6].map(quantise);
         let mut out = vec![0.0; 3];
         r.distances(&q, &mut Vec::new(), &mut out);
         for (j, s) in sigs.iter().enumerate() {
             let plain = super::super::dtw::frame_distance(&[0.0, 0.8, 0.6], s);
-            assert!((out[j] - plain).abs() < 1e-6, "{j}: {} vs {plain}", out[j]);
+            // Quantisation: at most √3 / 510 per distance.
+            assert!((out[j] - plain).abs() <= 3f64.sqrt() / 510.0, "{j}: {} vs {plain}", out[j]);
         }
     }
 
