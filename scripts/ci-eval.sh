@@ -113,8 +113,20 @@ evaluate_sources() {
   done
 }
 
+# invariance NAME [--set ...]: the horse gallop's invariance suite against the collapse and the walking cat.
+invariance() {
+  local name=$1
+  shift
+  "$BIN" eval --invariance "$DATA/sumner-horse-gallop" --distractor "$DATA/sumner-horse-collapse" \
+    --distractor "$DATA/walking-cat/OBJ" "$@" --text "$EVAL_OUT/$name-invariance.txt" \
+    --json "$EVAL_OUT/$name-invariance.json"
+  echo "ci-eval: $name invariance: $(grep -c '| yes' "$EVAL_OUT/$name-invariance.txt") of 9 variants above every distractor" >&2
+}
+
 prepare
 mkdir -p "$EVAL_OUT"
+invariance default
+invariance paper --set preset=paper
 evaluate default --stages
 evaluate paper --stages --set preset=paper
 evaluate_sources default

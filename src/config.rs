@@ -436,7 +436,7 @@ impl Default for SignatureSettings {
             log_min: -7.0,
             log_max: 1.0,
             speed: "none".into(),
-            lag: 1,
+            lag: 4,
             smoothing: 0,
             band: 0.0,
             fused_weight: 0.5,

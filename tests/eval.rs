@@ -81,9 +81,11 @@ fn synthetic_classes_are_retrieved_and_the_report_is_consistent() {
         assert!(r.retrieval.within > r.retrieval.between, "{preset}");
         let f = r.focus.as_ref().unwrap();
         assert_eq!((f.queries, f.nn_accuracy), (2, 1.0));
-        // Stage diagnostics: six stages and the alignment, the last equal to the headline.
-        assert_eq!(r.stages.len(), 7);
-        assert_eq!(r.stages[6].retrieval, r.retrieval);
+        // Stage diagnostics: six stages and the alignment (and the signature DTW with metric "signature"),
+        // the last equal to the headline.
+        let stages = if config.metric == "paper" { 7 } else { 8 };
+        assert_eq!(r.stages.len(), stages);
+        assert_eq!(r.stages[stages - 1].retrieval, r.retrieval);
         assert!(r.to_text().lines().nth(2).unwrap().starts_with("1.000 |"), "{}", r.to_text());
         let json = serde_json::to_value(&r).unwrap();
         assert_eq!(json["config"]["preset"], preset);
