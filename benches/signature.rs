@@ -18,7 +18,8 @@ use strainmatch::synth::{MotionKind, MotionParams, generate};
 
 fn signature_vs_kernel(c: &mut Criterion) {
     // A bending cylinder of 128 × 129 vertices: 32,512 triangles.
-    let seq = generate(MotionKind::BendMiddle, &MotionParams { around: 128, rings: 129, frames: 8, ..Default::default() });
+    let seq =
+        generate(MotionKind::BendMiddle, &MotionParams { around: 128, rings: 129, frames: 8, ..Default::default() });
     let topology = Topology::new(seq.frames[0].len(), seq.faces.clone()).expect("a valid mesh");
     let n = topology.triangle_count();
     let strain_settings = StrainSettings::default();

@@ -106,7 +106,9 @@ fn grid(w: usize, h: usize) -> (Vec<[u32; 3]>, Vec<Vec3>) {
     let positions = (0..=h).flat_map(|j| xs.iter().map(move |&x| [x, j as f64, 0.0])).collect();
     let v = |i: usize, j: usize| (j * (w + 1) + i) as u32;
     let faces = (0..h)
-        .flat_map(|j| (0..w).flat_map(move |i| [[v(i, j), v(i + 1, j), v(i + 1, j + 1)], [v(i, j), v(i + 1, j + 1), v(i, j + 1)]]))
+        .flat_map(|j| {
+            (0..w).flat_map(move |i| [[v(i, j), v(i + 1, j), v(i + 1, j + 1)], [v(i, j), v(i + 1, j + 1), v(i, j + 1)]])
+        })
         .collect();
     (faces, positions)
 }
@@ -130,8 +132,12 @@ fn signature_sequence(faces: &[[u32; 3]], frames: &[Vec<Vec3>], settings: &Signa
 #[test]
 fn a_rigid_motion_puts_all_the_mass_in_the_lowest_bin() {
     let (faces, rest) = grid(6, 4);
-    let frames: Vec<Vec<Vec3>> = (0..5).map(|k| rigid(std::slice::from_ref(&rest), 0.3 * k as f64, [k as f64, 0.5, -1.0]).remove(0)).collect();
-    for settings in [SignatureSettings::default(), SignatureSettings { lag: 3, smoothing: 2, speed: "running".into(), ..Default::default() }] {
+    let frames: Vec<Vec<Vec3>> =
+        (0..5).map(|k| rigid(std::slice::from_ref(&rest), 0.3 * k as f64, [k as f64, 0.5, -1.0]).remove(0)).collect();
+    for settings in [
+        SignatureSettings::default(),
+        SignatureSettings { lag: 3, smoothing: 2, speed: "running".into(), ..Default::default() },
+    ] {
         for (k, s) in signature_sequence(&faces, &frames, &settings).iter().enumerate() {
             assert!((s[0] - 1.0).abs() < 1e-12, "frame {k}: {s:?}");
             assert!(s[1..].iter().all(|&x| x == 0.0), "frame {k}: {s:?}");
@@ -146,7 +152,15 @@ fn subdivision_leaves_the_area_weighted_signature_of_a_uniform_stretch_unchanged
     // two strain values whose area shares are not their triangle counts' shares.
     let split = 7.0;
     let stretched: Vec<Vec3> =
-        rest.iter().map(|p| if p[0] <= split { [p[0] * 1.01, p[1], p[2]] } else { [split * 1.01 + (p[0] - split) * 1.3, p[1], p[2]] }).collect();
+        rest.iter()
+            .map(|p| {
+                if p[0] <= split {
+                    [p[0] * 1.01, p[1], p[2]]
+                } else {
+                    [split * 1.01 + (p[0] - split) * 1.3, p[1], p[2]]
+                }
+            })
+            .collect();
     let frames = vec![rest, stretched];
     let settings = SignatureSettings::default();
     let coarse = signature_sequence(&faces, &frames, &settings);

@@ -201,7 +201,8 @@ pub fn subsequence_dtw(live: &[Vec<f64>], reference: &[Vec<f64>], decay: f64) ->
             };
             let cands = [prev(Some(j)), prev(j.checked_sub(1)), prev(j.checked_sub(2))];
             let (cost, which) = predecessor(cands[0].0, cands[1].0, cands[2].0, decay * background, decay);
-            let (live_start, ref_start) = if which == 3 { (t, j) } else { (cands[which as usize].1, cands[which as usize].2) };
+            let (live_start, ref_start) =
+                if which == 3 { (t, j) } else { (cands[which as usize].1, cands[which as usize].2) };
             grid[t][j] = (cost + d, live_start, ref_start);
         }
         background = BACKGROUND + decay * background;

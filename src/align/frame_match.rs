@@ -234,9 +234,8 @@ mod tests {
         let b = SignatureReference::new("b".into(), vec![0, 1], &[vec![0.0, 1.0], vec![0.0, 1.0]], 2);
         let mut m = FrameMatcher::new(Arc::new(vec![a, b]), 0.9, 3, 2);
         let mut names = Vec::new();
-        for (f, s) in [[1.0, 0.0], [1.0, 0.0], [1.0, 0.0], [1.0, 0.0], [0.0, 1.0], [0.0, 1.0], [0.0, 1.0]]
-            .iter()
-            .enumerate()
+        for (f, s) in
+            [[1.0, 0.0], [1.0, 0.0], [1.0, 0.0], [1.0, 0.0], [0.0, 1.0], [0.0, 1.0], [0.0, 1.0]].iter().enumerate()
         {
             if let Some(Event::Match { best, .. }) = m.push(f as u64, 0.0, s) {
                 names.push((f, best[0].reference.clone()));
