@@ -68,7 +68,9 @@ impl From<SourceItem> for Input {
             SourceItem::Error(e) => {
                 let origin = match &e {
                     SourceError::Read { error, .. } | SourceError::Rejected { error, .. } => read_error_origin(error),
-                    SourceError::Late { path, .. } | SourceError::Source { path, .. } => path.clone(),
+                    SourceError::Late { path, .. }
+                    | SourceError::Incomplete { path, .. }
+                    | SourceError::Source { path, .. } => path.clone(),
                 };
                 Input::Error { origin, message: e.to_string(), position: e.index() }
             }
@@ -149,7 +151,8 @@ impl FrontStage {
             strain: StrainStage::new(topology, &config.strain),
             signature: SignatureStage::new(topology, &config.signature, &config.strain),
             on_error: config.input.on_error,
-            resampler: (config.resample.fps > 0.0).then(|| Resampler::new(config.resample.fps)),
+            resampler: (config.resample.fps > 0.0)
+                .then(|| Resampler::with_max_gap(config.resample.fps, config.resample.max_gap)),
             last_index: None,
             last_position: None,
             last_time: None,
@@ -183,15 +186,30 @@ impl FrontStage {
                 self.last_index = Some(frame.index);
                 self.last_position = self.last_position.max(Some(frame.index));
                 self.last_time = Some(frame.time);
-                let (strain, signature) = (&mut self.strain, &mut self.signature);
-                let mut strain_of = |f: &Frame| {
-                    let mut s = strain.push(f);
-                    s.signature = signature.push(&f.positions, &s.strain, &s.areas);
-                    FrontOutput::Strain(s)
-                };
                 match &mut self.resampler {
-                    None => vec![strain_of(&frame)],
-                    Some(r) => r.push(frame).iter().map(strain_of).collect(),
+                    None => vec![strain_and_signature(&mut self.strain, &mut self.signature, &frame)],
+                    Some(r) => {
+                        let origin = frame.origin.clone();
+                        let frames = r.push(frame);
+                        let mut out = match r.take_gap() {
+                            Some(gap) => {
+                                let message = format!(
+                                    "{:.6} s after {}: more than resample.max_gap, not interpolated across; \
+                                     resampling restarts at this frame",
+                                    gap.seconds, gap.from
+                                );
+                                reject(self, origin, message)
+                            }
+                            None => Vec::new(),
+                        };
+                        if matches!(out.last(), Some(FrontOutput::Stop(_))) {
+                            return out;
+                        }
+                        out.extend(
+                            frames.iter().map(|f| strain_and_signature(&mut self.strain, &mut self.signature, f)),
+                        );
+                        out
+                    }
                 }
             }
             Input::Error { origin, message, position } => {
@@ -203,6 +221,13 @@ impl FrontStage {
             Input::Gap { after_number, missing } => vec![FrontOutput::Event(Event::Gap { after_number, missing })],
         }
     }
+}
+
+/// A frame's strain, with its signature (issue 10) computed next to it.
+fn strain_and_signature(strain: &mut StrainStage, signature: &mut SignatureStage, frame: &Frame) -> FrontOutput {
+    let mut s = strain.push(frame);
+    s.signature = signature.push(&frame.positions, &s.strain, &s.areas);
+    FrontOutput::Strain(s)
 }
 
 /// Segments, key frames and per-frame events.
