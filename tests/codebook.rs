@@ -183,12 +183,18 @@ fn loading_rejects_wrong_format_version_and_sizes() {
     let (ged, cb) = settings();
     let text = Codebook::train(&training, &ged, &cb).expect("train").to_json_string();
     let mut v: serde_json::Value = serde_json::from_str(&text).expect("json");
-    v["version"] = 2.into();
+    v["version"] = 3.into();
     match Codebook::from_json_str(&v.to_string()) {
-        Err(CodebookError::Version { found: 2, supported: 1, .. }) => {}
+        Err(CodebookError::Version { found: 3, supported: 2, .. }) => {}
         other => panic!("expected a version error, got {other:?}"),
     }
+    // A version 1 file (no signatures) still loads, and refuses the per-frame matcher with a clear error.
     v["version"] = 1.into();
+    v.as_object_mut().expect("object").remove("signature");
+    let old = Codebook::from_json_str(&v.to_string()).expect("a version 1 file loads");
+    assert!(old.signature.is_none() && old.references.iter().all(|r| r.signatures.is_empty()));
+    let e = strainmatch::batch::frame_matcher(&old, &strainmatch::config::Config::default()).unwrap_err();
+    assert!(e.to_string().contains("rebuild it"), "{e}");
     v["format"] = "something-else".into();
     assert!(matches!(Codebook::from_json_str(&v.to_string()), Err(CodebookError::Format { .. })));
     v["format"] = "strainmatch-codebook".into();
