@@ -27,7 +27,8 @@ fn runs(config: &Config) -> Vec<SequenceRun> {
 #[test]
 fn self_similarity_rigid_copies_and_symmetry_in_both_modes() {
     for mode in ["library", "pairwise"] {
-        let config = Config::from_toml_str("", "t", &[format!("codebook.mode={mode}")]).unwrap();
+        // The key-frame alignment of the paper's metric (the signature metric's: tests/signature.rs).
+        let config = Config::from_toml_str("", "t", &[format!("codebook.mode={mode}"), "metric=paper".into()]).unwrap();
         let runs = runs(&config);
         let report = similarity(&runs, &config).unwrap();
         let n = report.names.len();
