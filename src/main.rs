@@ -54,11 +54,25 @@ struct ConfigArgs {
     /// Override one key, e.g. --set segments.max_lag=unlimited (repeatable).
     #[arg(long = "set", value_name = "KEY=VALUE", global = true)]
     set: Vec<String>,
+    /// The animation of a glTF recording given without `#ANIMATION` (sets input.animation).
+    #[arg(long, value_name = "NAME", global = true)]
+    animation: Option<String>,
+    /// Frame rate: time stamps of frame files, sampling rate of glTF animations (sets input.fps).
+    #[arg(long, value_name = "FPS", global = true)]
+    fps: Option<f64>,
 }
 
 impl ConfigArgs {
     fn load(&self) -> Result<Config> {
-        Ok(Config::load(self.config.as_deref(), &self.set)?)
+        Ok(Config::load(self.config.as_deref(), &self.sets())?)
+    }
+
+    /// `--set` overrides with `--animation` and `--fps` appended as theirs.
+    fn sets(&self) -> Vec<String> {
+        let mut set = self.set.clone();
+        set.extend(self.animation.iter().map(|a| format!("input.animation={a}")));
+        set.extend(self.fps.iter().map(|f| format!("input.fps={f}")));
+        set
     }
 }
 
@@ -107,7 +121,8 @@ enum LibraryCommand {
 
 #[derive(Args)]
 struct LibraryBuildArgs {
-    /// Reference recordings (directories of frames or .pc2 files); names come from the folder names.
+    /// Reference recordings (directories of frames, .pc2 files, or glTF animations FILE.gltf#ANIMATION);
+    /// names come from the folder or file names.
     #[arg(required = true)]
     seqs: Vec<PathBuf>,
     /// Where to write the library (JSON).
@@ -175,7 +190,8 @@ struct LiveArgs {
 
 #[derive(Args)]
 struct ReplayArgs {
-    /// A recording: a directory of frames or a .pc2 file (with a mesh of the same name beside it).
+    /// A recording: a directory of frames, a .pc2 file (with a mesh of the same name beside it), or a
+    /// .gltf/.glb animation (FILE.gltf#ANIMATION or --animation).
     seq: PathBuf,
     /// Pace the replay at the recording's own rate.
     #[arg(long)]
@@ -188,7 +204,8 @@ struct ReplayArgs {
 
 #[derive(Args)]
 struct SegmentArgs {
-    /// A directory of per-frame OBJ/PLY files (ordered by the last number in the name), or a .pc2 file.
+    /// A directory of per-frame OBJ/PLY files (ordered by the last number in the name), a .pc2 file, or a
+    /// .gltf/.glb animation (FILE.gltf#ANIMATION or --animation; sampled at input.fps).
     seq: PathBuf,
     /// Write events here instead of stdout.
     #[arg(long, value_name = "FILE")]
@@ -216,6 +233,10 @@ struct SegmentArgs {
     /// rigid) into this directory (re-reads the recording after segmenting it).
     #[arg(long, value_name = "DIR")]
     ply_dir: Option<PathBuf>,
+    /// Write the sequence as a labelled glTF binary (one node per frame with the labels as vertex
+    /// colours, shown in turn by a STEP animation; opens in Blender and glTF viewers).
+    #[arg(long, value_name = "F.glb")]
+    gltf_out: Option<PathBuf>,
     /// A library (from `library build`): key frames get their codebook label, and match events follow.
     #[arg(long, short)]
     library: Option<PathBuf>,
@@ -238,9 +259,14 @@ struct SynthSkinArgs {
     /// The motion capture.
     #[arg(long)]
     bvh: PathBuf,
-    /// A mesh in the skeleton's rest pose to bind (OBJ or PLY); default: tubes around the bones.
+    /// A mesh in the skeleton's rest pose to bind (OBJ or PLY), or a skinned glTF character (.gltf/.glb)
+    /// whose skeleton the motion is retargeted onto by joint names; default: tubes around the bones.
     #[arg(long)]
     mesh: Option<PathBuf>,
+    /// Joint-name map for a glTF --mesh: lines `GLTF_JOINT BVH_JOINT` (`#` comments); it wins over the
+    /// built-in table of common names.
+    #[arg(long, value_name = "FILE")]
+    map: Option<PathBuf>,
     /// Output directory.
     #[arg(short, long)]
     out: PathBuf,
@@ -380,8 +406,8 @@ fn cmd_segment(args: SegmentArgs) -> Result<()> {
     let config = args.config.load()?;
     let keep = Keep {
         strain: args.dump_strain.is_some(),
-        labels: args.dump_labels.is_some() || args.image.is_some() || args.ply_dir.is_some(),
-        st: args.dump_st.is_some() || args.image.is_some() || args.ply_dir.is_some(),
+        labels: args.dump_labels.is_some() || args.image.is_some() || args.ply_dir.is_some() || args.gltf_out.is_some(),
+        st: args.dump_st.is_some() || args.image.is_some() || args.ply_dir.is_some() || args.gltf_out.is_some(),
     };
     let post = match &args.library {
         Some(p) => Some(PostStage::with_codebook(Arc::new(Codebook::load(p)?), &config)?),
@@ -424,6 +450,9 @@ fn cmd_segment(args: SegmentArgs) -> Result<()> {
     }
     if let Some(dir) = &args.ply_dir {
         write_coloured_plys(&args.seq, dir, &config, &run)?;
+    }
+    if let Some(path) = &args.gltf_out {
+        write_labelled_glb(&args.seq, path, &config, &run)?;
     }
     if let Some(dir) = &args.dot_dir {
         fs::create_dir_all(dir)?;
@@ -469,13 +498,17 @@ fn cmd_synth(cmd: SynthCommand) -> Result<()> {
             let config = a.config.load()?;
             let bvh = strainmatch::motion::bvh::read_bvh(&a.bvh)?;
             let mesh = match &a.mesh {
+                Some(p) if strainmatch::gltf::is_gltf_path(p) => None,
                 Some(p) => {
                     let m = strainmatch::io::read_mesh_file(p)?;
                     Some((m.positions, m.faces))
                 }
                 None => None,
             };
-            let seq = strainmatch::motion::skin::skin_sequence(&bvh, mesh, a.every)?;
+            let seq = match &a.mesh {
+                Some(p) if strainmatch::gltf::is_gltf_path(p) => retarget_sequence(&bvh, p, a.map.as_deref(), a.every)?,
+                _ => strainmatch::motion::skin::skin_sequence(&bvh, mesh, a.every)?,
+            };
             match a.format.as_str() {
                 "obj" => write_obj_frames(&a.out, &seq.faces, &seq.frames)?,
                 "pc2" => {
@@ -549,6 +582,69 @@ fn write_coloured_plys(seq: &Path, dir: &Path, config: &Config, run: &strainmatc
     Ok(())
 }
 
+/// Re-reads the recording and writes it as a labelled GLB (refusing to replace an existing file).
+fn write_labelled_glb(seq: &Path, out: &Path, config: &Config, run: &strainmatch::batch::SequenceRun) -> Result<()> {
+    let mut source = ReplaySource::open(seq, &config.input, None)?;
+    let faces = run.topology.faces();
+    let mut glb = strainmatch::gltf::write::LabelledGlb::new(faces);
+    let mut colours = vec![[0u8; 3]; faces.len()];
+    while let Some(item) = source.next_item() {
+        let SourceItem::Frame(frame) = item else { continue };
+        let Ok(row) = run.frames.binary_search(&frame.index) else { continue };
+        for (t, c) in colours.iter_mut().enumerate() {
+            *c = render::category(run.labels[row][t], run.st[row][t]);
+        }
+        glb.push(frame.time, &frame.positions, &colours);
+    }
+    let file = fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(out)
+        .with_context(|| format!("creating {} (an existing file is not replaced)", out.display()))?;
+    let mut w = BufWriter::new(file);
+    glb.finish(&mut w)?;
+    w.flush()?;
+    Ok(())
+}
+
+/// A BVH retargeted onto the skinned glTF character `mesh` (joint names, optional map file).
+fn retarget_sequence(
+    bvh: &strainmatch::motion::bvh::Bvh,
+    mesh: &Path,
+    map: Option<&Path>,
+    every: usize,
+) -> Result<strainmatch::motion::skin::SkinnedSequence> {
+    use strainmatch::motion::retarget::{JointMap, Retarget, parse_map};
+    let (file, _) = strainmatch::gltf::split_animation(mesh);
+    let asset = strainmatch::gltf::Asset::open(&file)?;
+    let scene = strainmatch::gltf::Scene::from_asset(&asset)?;
+    let explicit = match map {
+        Some(p) => {
+            let text = fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+            parse_map(&text, &p.display().to_string())?
+        }
+        None => Vec::new(),
+    };
+    let origin = map.map_or_else(String::new, |p| p.display().to_string());
+    let joint_map = JointMap::build(&scene, bvh, &explicit, &origin)?;
+    let names = scene.node_names();
+    let unmapped = scene.skin_joints().flatten().filter(|j| !joint_map.pairs.iter().any(|p| p.0 == **j)).count();
+    for &(g, b) in &joint_map.pairs {
+        tracing::info!(gltf = %names[g], bvh = %bvh.joints[b].name, "joint mapped");
+    }
+    eprintln!(
+        "retargeting: {} joints mapped, {unmapped} follow their parent (RUST_LOG=info lists the pairs)",
+        joint_map.pairs.len()
+    );
+    let retarget = Retarget::new(&scene, bvh, joint_map);
+    let frames = retarget.frames(&scene, bvh, every)?;
+    Ok(strainmatch::motion::skin::SkinnedSequence {
+        faces: scene.faces().to_vec(),
+        frames,
+        frame_time: bvh.frame_time * every as f64,
+    })
+}
+
 /// Writes frames as `DIR/0000.obj`, `DIR/0001.obj`, ...
 fn write_obj_frames(dir: &Path, faces: &[[u32; 3]], frames: &[Vec<strainmatch::math::Vec3>]) -> Result<()> {
     fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
@@ -619,7 +715,7 @@ fn stderr_is_terminal() -> bool {
 
 fn cmd_demo(args: DemoArgs) -> Result<()> {
     let mut sets: Vec<String> = strainmatch::demo::DEMO_OVERRIDES.iter().map(|s| s.to_string()).collect();
-    sets.extend(args.config.set.iter().cloned());
+    sets.extend(args.config.sets());
     let config = Config::load(args.config.config.as_deref(), &sets)?;
     let out = &args.out;
     fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
@@ -744,7 +840,7 @@ fn cmd_library_show(args: LibraryShowArgs) -> Result<()> {
 }
 
 fn cmd_similarity(args: SimilarityArgs) -> Result<()> {
-    let mut sets = args.config.set.clone();
+    let mut sets = args.config.sets();
     if let Some(m) = &args.mode {
         sets.push(format!("codebook.mode={m}"));
     }
