@@ -16,13 +16,25 @@ use strainmatch::render;
 #[derive(Args)]
 pub struct EvalArgs {
     /// A folder holding one folder per class, each holding sequences (directories of frames or .pc2 files).
-    root: PathBuf,
+    #[arg(required_unless_present = "invariance")]
+    root: Option<PathBuf>,
+    /// Instead of ROOT: the invariance suite on these recordings (rigid copy, 1-to-4 subdivision, half and
+    /// double speed, another phase, reversal, 0.01 % and 0.1 % vertex noise, 30 → 24 fps): ρ of each variant
+    /// against the original, and whether it is above every --distractor.
+    #[arg(long, num_args = 1.., value_name = "SEQ", conflicts_with = "root")]
+    invariance: Vec<PathBuf>,
+    /// Recordings the invariance variants must outrank (repeatable).
+    #[arg(long, value_name = "SEQ")]
+    distractor: Vec<PathBuf>,
     /// Write the whole report (matrix, per class, per sequence, the configuration) as JSON.
     #[arg(long, value_name = "F.json")]
     json: Option<PathBuf>,
     /// Write the similarity matrix as a heat map PNG, ordered by class, with class boundaries.
     #[arg(long, value_name = "F.png")]
     heatmap: Option<PathBuf>,
+    /// Write the nearest-neighbour confusion matrix as a PNG (rows: query class, each row's share per class).
+    #[arg(long, value_name = "F.png")]
+    confusion: Option<PathBuf>,
     /// Write the text report here instead of stdout.
     #[arg(long, value_name = "F.txt")]
     text: Option<PathBuf>,
@@ -44,8 +56,20 @@ pub struct EvalArgs {
 /// Runs `strainmatch eval`.
 pub fn run(args: EvalArgs) -> Result<()> {
     let config = strainmatch::config::Config::load(args.config.as_deref(), &args.set)?;
+    let Some(root) = &args.root else {
+        let report = strainmatch::invariance::run_invariance(&args.invariance, &args.distractor, &config)?;
+        let text = report.to_text();
+        match &args.text {
+            Some(p) => fs::write(p, &text).with_context(|| format!("writing {}", p.display()))?,
+            None => std::io::stdout().lock().write_all(text.as_bytes())?,
+        }
+        if let Some(p) = &args.json {
+            fs::write(p, serde_json::to_string_pretty(&report)?).with_context(|| format!("writing {}", p.display()))?;
+        }
+        return Ok(());
+    };
     let options = EvalOptions { stages: args.stages, focus: args.focus.clone() };
-    let report = evaluate(&args.root, &config, &options, &|_, _| {})?;
+    let report = evaluate(root, &config, &options, &|_, _| {})?;
     let text = report.to_text();
     match &args.text {
         Some(p) => fs::write(p, &text).with_context(|| format!("writing {}", p.display()))?,
@@ -56,6 +80,19 @@ pub fn run(args: EvalArgs) -> Result<()> {
     }
     if let Some(p) = &args.heatmap {
         render::heat_map(&report.labels(), &report.rho, Some(&report.groups()))
+            .write_png(p)
+            .with_context(|| format!("writing {}", p.display()))?;
+    }
+    if let Some(p) = &args.confusion {
+        let shares: Vec<Vec<f64>> = report
+            .confusion
+            .iter()
+            .map(|row| {
+                let total: usize = row.iter().sum();
+                row.iter().map(|&x| if total == 0 { 0.0 } else { x as f64 / total as f64 }).collect()
+            })
+            .collect();
+        render::heat_map(&report.classes, &shares, None)
             .write_png(p)
             .with_context(|| format!("writing {}", p.display()))?;
     }

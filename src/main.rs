@@ -213,6 +213,9 @@ struct SegmentArgs {
     /// Excess strain, frames × triangles, f64 NPY.
     #[arg(long, value_name = "F.npy")]
     dump_strain: Option<PathBuf>,
+    /// Strain signatures (`[signature]`), frames × bins, f64 NPY.
+    #[arg(long, value_name = "F.npy")]
+    dump_signature: Option<PathBuf>,
     /// Labels (1 = deformed), frames × triangles, u8 NPY.
     #[arg(long, value_name = "F.npy")]
     dump_labels: Option<PathBuf>,
@@ -426,6 +429,11 @@ fn cmd_segment(args: SegmentArgs) -> Result<()> {
     if let Some(p) = &args.dump_strain {
         let flat: Vec<f64> = run.strain.iter().flatten().copied().collect();
         strainmatch::io::npy::write_npy_f64(p, rows, n, &flat).with_context(|| format!("writing {}", p.display()))?;
+    }
+    if let Some(p) = &args.dump_signature {
+        let flat: Vec<f64> = run.signatures.iter().flatten().copied().collect();
+        strainmatch::io::npy::write_npy_f64(p, rows, config.signature.bins, &flat)
+            .with_context(|| format!("writing {}", p.display()))?;
     }
     let as_u8 = |m: &[Vec<bool>]| -> Vec<u8> { m.iter().flatten().map(|&b| b as u8).collect() };
     if let Some(p) = &args.dump_labels {
@@ -738,9 +746,9 @@ fn cmd_demo(args: DemoArgs) -> Result<()> {
         "\nthe motion changed at frame {}; the live view switched to {} {}.",
         result.change_frame,
         result.live_classes.1,
-        match latency {
-            Some(k) => format!("after {k} key frame(s)"),
-            None => "not at all".into(),
+        match (latency, result.switch_frames()) {
+            (Some(k), Some(f)) => format!("after {f} frame(s), {k} match event(s)"),
+            _ => "not at all".into(),
         }
     );
     eprintln!(
@@ -953,7 +961,13 @@ fn run_live(
     let LiveStart { codebook, fingerprint, pipeline, mut writer, consumed, .. } = start;
     let mut early = Vec::new();
     let (pipeline, first) = match pipeline {
-        Some(p) => (p, None),
+        Some(mut p) => {
+            // A resumed per-frame matcher gets its references back from the library.
+            if let (Some(cb), Some(m)) = (&codebook, p.segments_mut().frame_matcher_mut()) {
+                m.attach(strainmatch::batch::signature_references(cb, config)?);
+            }
+            (p, None)
+        }
         None => {
             let first = loop {
                 match source.next_item() {
@@ -979,6 +993,9 @@ fn run_live(
             let mut pipeline = Pipeline::new(&topology, config)?;
             if let Some(cb) = &codebook {
                 pipeline.set_post(PostStage::with_codebook(cb.clone(), config)?);
+                if config.metric != "paper" {
+                    pipeline.set_frame_matcher(strainmatch::batch::frame_matcher(cb, config)?);
+                }
             }
             (pipeline, Some(first))
         }

@@ -12,6 +12,7 @@ use std::sync::Arc;
 use crossbeam_channel::{Receiver, Sender, bounded};
 use serde::{Deserialize, Serialize};
 
+use crate::align::frame_match::FrameMatcher;
 use crate::align::live::{LiveMatcher, LiveReference};
 use crate::align::{AlignError, Normalisation, Scoring, Symbol};
 use crate::codebook::{Codebook, ReferenceSequence};
@@ -23,6 +24,7 @@ use crate::labels::{LabelError, LabelFrame, Labeler};
 use crate::math::Vec3;
 use crate::mesh::{Frame, FrameError, Topology};
 use crate::segment::Segmenter;
+use crate::signature::SignatureStage;
 use crate::sources::{SourceError, SourceItem};
 use crate::strain::{StrainFrame, StrainStage};
 
@@ -128,6 +130,8 @@ pub enum FrontOutput {
 pub struct FrontStage {
     topology: Topology,
     strain: StrainStage,
+    /// The strain signature of each frame (issue 10), next to the strain.
+    signature: SignatureStage,
     on_error: OnError,
     /// Resampling to `resample.fps`, when on; after the checks, before strain.
     resampler: Option<Resampler>,
@@ -145,6 +149,7 @@ impl FrontStage {
         Self {
             topology: topology.clone(),
             strain: StrainStage::new(topology, &config.strain),
+            signature: SignatureStage::new(topology, &config.signature, &config.strain),
             on_error: config.input.on_error,
             resampler: (config.resample.fps > 0.0)
                 .then(|| Resampler::with_max_gap(config.resample.fps, config.resample.max_gap)),
@@ -182,7 +187,7 @@ impl FrontStage {
                 self.last_position = self.last_position.max(Some(frame.index));
                 self.last_time = Some(frame.time);
                 match &mut self.resampler {
-                    None => vec![FrontOutput::Strain(self.strain.push(&frame))],
+                    None => vec![strain_and_signature(&mut self.strain, &mut self.signature, &frame)],
                     Some(r) => {
                         let origin = frame.origin.clone();
                         let frames = r.push(frame);
@@ -200,7 +205,9 @@ impl FrontStage {
                         if matches!(out.last(), Some(FrontOutput::Stop(_))) {
                             return out;
                         }
-                        out.extend(frames.iter().map(|f| FrontOutput::Strain(self.strain.push(f))));
+                        out.extend(
+                            frames.iter().map(|f| strain_and_signature(&mut self.strain, &mut self.signature, f)),
+                        );
                         out
                     }
                 }
@@ -216,17 +223,35 @@ impl FrontStage {
     }
 }
 
+/// A frame's strain, with its signature (issue 10) computed next to it.
+fn strain_and_signature(strain: &mut StrainStage, signature: &mut SignatureStage, frame: &Frame) -> FrontOutput {
+    let mut s = strain.push(frame);
+    s.signature = signature.push(&frame.positions, &s.strain, &s.areas);
+    FrontOutput::Strain(s)
+}
+
 /// Segments, key frames and per-frame events.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct SegmentStage {
     segmenter: Segmenter,
     frame_events: bool,
+    /// Frame events carry the signature.
+    #[serde(default)]
+    signature_events: bool,
+    /// Per-frame matching on signatures (metric `signature` or `fused`, with a library).
+    #[serde(default)]
+    frame_matcher: Option<FrameMatcher>,
 }
 
 impl SegmentStage {
     /// A segment stage for `topology`.
     pub fn new(topology: &Topology, config: &Config) -> Self {
-        Self { segmenter: Segmenter::new(topology, &config.segments), frame_events: config.events.frames }
+        Self {
+            segmenter: Segmenter::new(topology, &config.segments),
+            frame_events: config.events.frames,
+            signature_events: config.events.signature,
+            frame_matcher: None,
+        }
     }
 
     /// Events of one labelled frame.
@@ -241,9 +266,13 @@ impl SegmentStage {
                 deformed: frame.deformed_count,
                 degenerate: frame.counts.degenerate,
                 capped: frame.counts.capped,
+                signature: self.signature_events.then(|| frame.signature.clone()),
             });
         }
         events.extend(self.segmenter.push(frame));
+        if let Some(m) = &mut self.frame_matcher {
+            events.extend(m.push(frame.index, frame.time, &frame.signature));
+        }
         events
     }
 
@@ -259,6 +288,11 @@ impl SegmentStage {
             errors,
         });
         events
+    }
+
+    /// The per-frame matcher, if any (to re-attach its references after loading a checkpoint).
+    pub fn frame_matcher_mut(&mut self) -> Option<&mut FrameMatcher> {
+        self.frame_matcher.as_mut()
     }
 
     /// The segmenter.
@@ -286,6 +320,9 @@ pub struct PostStage {
     /// dropped once outside the window).
     live_frames: VecDeque<(usize, u64)>,
     window: usize,
+    /// Key-frame match events are not emitted (metric `signature` or `fused`: the frame matcher answers).
+    #[serde(default)]
+    quiet: bool,
 }
 
 impl PostStage {
@@ -307,6 +344,7 @@ impl PostStage {
             embeddings,
             live_frames: VecDeque::new(),
             window: config.matching.window,
+            quiet: config.metric != "paper",
         })
     }
 
@@ -359,7 +397,10 @@ impl PostStage {
                     })
                     .collect();
                 let window = (update.key_frame + 1 - update.window_start) as u32;
-                out.push(Event::Match { frame, time, window, best });
+                if self.quiet {
+                    return out;
+                }
+                out.push(Event::Match { frame, time, window, best, metric: None });
             }
             Err(e) => out.push(Event::FrameError { origin: format!("key frame {frame}"), message: e.to_string() }),
         }
@@ -411,6 +452,12 @@ impl Pipeline {
     /// Replaces the post stage (codebook labelling, matching).
     pub fn set_post(&mut self, post: PostStage) {
         self.post = post;
+    }
+
+    /// Installs the per-frame signature matcher (metric `signature` or `fused`); its `match` events follow
+    /// each frame's segment events.
+    pub fn set_frame_matcher(&mut self, matcher: FrameMatcher) {
+        self.segments.frame_matcher = Some(matcher);
     }
 
     /// Whether an error under `on_error = stop` has ended the stream.
@@ -496,7 +543,7 @@ pub struct PipelineState {
 }
 
 /// Version of [`PipelineState`].
-pub const STATE_VERSION: u32 = 1;
+pub const STATE_VERSION: u32 = 2;
 
 impl Pipeline {
     /// Index of the last frame accepted by the front stage.

@@ -81,9 +81,11 @@ fn synthetic_classes_are_retrieved_and_the_report_is_consistent() {
         assert!(r.retrieval.within > r.retrieval.between, "{preset}");
         let f = r.focus.as_ref().unwrap();
         assert_eq!((f.queries, f.nn_accuracy), (2, 1.0));
-        // Stage diagnostics: six stages and the alignment, the last equal to the headline.
-        assert_eq!(r.stages.len(), 7);
-        assert_eq!(r.stages[6].retrieval, r.retrieval);
+        // Stage diagnostics: six stages and the alignment (and the signature DTW with metric "signature"),
+        // the last equal to the headline.
+        let stages = if config.metric == "paper" { 7 } else { 8 };
+        assert_eq!(r.stages.len(), stages);
+        assert_eq!(r.stages[stages - 1].retrieval, r.retrieval);
         assert!(r.to_text().lines().nth(2).unwrap().starts_with("1.000 |"), "{}", r.to_text());
         let json = serde_json::to_value(&r).unwrap();
         assert_eq!(json["config"]["preset"], preset);
@@ -101,6 +103,7 @@ fn preset_paper_sets_the_paper_keys_and_explicit_keys_still_win() {
     assert_eq!(paper.alignment.normalize, "geometric");
     assert_eq!(paper.codebook.mode, "library");
     assert_eq!(paper.labels.smoothing, 0);
+    assert_eq!(paper.metric, "paper");
     // DESIGN's documented defaults stay.
     assert_eq!(paper.labels.sigma, d.labels.sigma);
     assert_eq!(paper.segments, d.segments);
