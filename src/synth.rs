@@ -1,5 +1,5 @@
 //! Synthetic deforming meshes for the demo, the tests and the benchmarks: the paper's bending cylinders
-//! (one bend in the middle; the upper part bends, then the lower part), a rigidly moving mesh, and a
+//! (one bend in the middle; the upper part bends, then the lower part; two bends at once), a rigidly moving mesh, and a
 //! twisting bar. Every motion takes the same [`MotionParams`] (resolution, frames, speed, start phase,
 //! noise, seed), so variants of one motion (another speed, another phase, noise) are one argument away.
 //!
@@ -27,9 +27,17 @@ pub enum MotionKind {
 }
 
 impl MotionKind {
-    /// All motions, for the demo and tests.
-    pub const ALL: [MotionKind; 4] =
-        [MotionKind::BendMiddle, MotionKind::BendTwo, MotionKind::Rigid, MotionKind::Twist];
+    /// All motions, in the order `--help` lists them.
+    pub const ALL: [MotionKind; 5] =
+        [MotionKind::BendMiddle, MotionKind::BendTwo, MotionKind::BendBoth, MotionKind::Rigid, MotionKind::Twist];
+
+    /// The motion called `name` on the command line; the error lists every name.
+    pub fn from_name(name: &str) -> Result<MotionKind, String> {
+        MotionKind::ALL.into_iter().find(|k| k.name() == name).ok_or_else(|| {
+            let names: Vec<&str> = MotionKind::ALL.iter().map(|k| k.name()).collect();
+            format!("unknown motion {name:?}; one of {}", names.join(", "))
+        })
+    }
 
     /// Kebab-case name, as on the command line.
     pub fn name(self) -> &'static str {
@@ -398,6 +406,16 @@ mod tests {
         assert_eq!(g.edges(), vec![[0, 3], [1, 3], [1, 4], [2, 4]]);
         let none = skeleton_key_frame_graph(&[0, 1, 2], &[false; 3]);
         assert_eq!(none.kinds(), vec![NodeKind::Rigid]);
+    }
+
+    #[test]
+    fn every_motion_is_found_by_its_name() {
+        for kind in MotionKind::ALL {
+            assert_eq!(MotionKind::from_name(kind.name()), Ok(kind));
+        }
+        assert!(MotionKind::from_name("bend-both").is_ok(), "bend-both_is_accepted (regression)");
+        let e = MotionKind::from_name("wobble").unwrap_err();
+        assert!(e.contains("bend-both") && e.contains("twist"), "{e}");
     }
 
     #[test]
