@@ -83,6 +83,8 @@ pub struct SequenceRun {
     pub events: Vec<Event>,
     /// Indices of the frames processed, in order (rows of the kept arrays).
     pub frames: Vec<u64>,
+    /// Their times, seconds.
+    pub times: Vec<f64>,
     /// Excess strain per processed frame (with `Keep::strain`).
     pub strain: Vec<Vec<f64>>,
     /// Labels per processed frame (with `Keep::labels` or `Keep::st`).
@@ -118,6 +120,23 @@ impl SequenceRun {
                 max_triangle: *s.extent.last().expect("non-empty") as usize,
             })
             .collect()
+    }
+
+    /// The space-time figure of the run (needs `Keep::st`), titled `title`, with its key frames marked.
+    pub fn figure(&self, title: &str) -> crate::render::RgbImage {
+        let key_columns: Vec<usize> =
+            self.key_frames().iter().filter_map(|k| self.frames.binary_search(&k.frame).ok()).collect();
+        let boxes = self.segment_boxes();
+        let st = crate::render::SpaceTime {
+            title,
+            deformed: &self.labels,
+            segmented: &self.st,
+            boxes: &boxes,
+            frames: &self.frames,
+            times: &self.times,
+            key_columns: &key_columns,
+        };
+        crate::render::space_time_figure(&st, 1200).0
     }
 }
 
@@ -190,6 +209,7 @@ fn run_pipeline(
         topology,
         events: Vec::new(),
         frames: Vec::new(),
+        times: Vec::new(),
         strain: Vec::new(),
         labels: Vec::new(),
         st: Vec::new(),
@@ -199,6 +219,7 @@ fn run_pipeline(
         let events = pipeline.push_observed(input, &mut |o| match o {
             Observed::Strain(s) => {
                 run.frames.push(s.index);
+                run.times.push(s.time);
                 if keep.strain {
                     run.strain.push(s.strain.clone());
                 }
@@ -304,6 +325,16 @@ pub fn segment_all(
     config: &Config,
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<Vec<SequenceRun>, BatchError> {
+    segment_each(paths, config, progress).into_iter().collect()
+}
+
+/// As [`segment_all`], with every recording's own result (a command that skips unreadable recordings
+/// with `--keep-going` needs them all).
+pub fn segment_each(
+    paths: &[PathBuf],
+    config: &Config,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Vec<Result<SequenceRun, BatchError>> {
     let done = AtomicUsize::new(0);
     paths
         .par_iter()

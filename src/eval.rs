@@ -54,6 +54,9 @@ pub enum EvalError {
     /// Segmenting or comparing the sequences failed.
     #[error(transparent)]
     Batch(#[from] BatchError),
+    /// Sequences with problems, without `keep_going`.
+    #[error(transparent)]
+    Refused(#[from] crate::report::BatchRefusal),
     /// The GED settings are invalid (stage diagnostics).
     #[error("stage diagnostics: {0}")]
     Ged(String),
@@ -315,6 +318,12 @@ pub struct EvalReport {
     pub stages: Vec<StageScore>,
     /// Timings.
     pub timings: Timings,
+    /// Frame warnings and the sequences skipped or truncated (`keep_going`), for stderr.
+    #[serde(skip)]
+    pub warnings: Vec<String>,
+    /// What was skipped, for the exit code.
+    #[serde(skip)]
+    pub outcome: crate::report::Outcome,
 }
 
 /// Scores restricted to the queries of some classes.
@@ -337,6 +346,9 @@ pub struct EvalOptions {
     pub stages: bool,
     /// Classes whose queries get a score of their own (e.g. the motion-capture classes).
     pub focus: Vec<String>,
+    /// Skip unreadable sequences and use those with rejected frames (see [`crate::report::check_batch`]);
+    /// without it, any such sequence refuses the evaluation.
+    pub keep_going: bool,
 }
 
 /// Pairwise Euclidean distances of per-sequence descriptors, negated into a similarity (higher = closer).
@@ -522,6 +534,29 @@ pub fn evaluate(
 ) -> Result<EvalReport, EvalError> {
     let start = Instant::now();
     let found = discover(root)?;
+    let paths: Vec<PathBuf> = found.iter().map(|s| s.path.clone()).collect();
+    // Keep strain and labels for the per-triangle stages; the events are the same either way.
+    let keep = if options.stages { Keep { strain: true, labels: true, st: false } } else { Keep::default() };
+    let done = AtomicUsize::new(0);
+    let results: Vec<Result<SequenceRun, BatchError>> = paths
+        .par_iter()
+        .map(|p| {
+            let run = batch::segment_sequence(p, config, keep, &mut |_, _| {});
+            progress(done.fetch_add(1, Ordering::Relaxed) + 1, paths.len());
+            run
+        })
+        .collect();
+    let mut warnings = Vec::new();
+    for run in results.iter().flatten() {
+        for (origin, message) in crate::report::frame_errors(run) {
+            let e = crate::events::Event::FrameError { origin: origin.into(), message: message.into() };
+            warnings.extend(crate::report::warning_for(&e));
+        }
+    }
+    let readable: Vec<bool> = results.iter().map(Result::is_ok).collect();
+    let names: Vec<String> = found.iter().map(|s| format!("{}/{}", s.class, batch::sequence_name(&s.path))).collect();
+    let (runs, outcome) = crate::report::check_batch(&names, &paths, results, options.keep_going)?;
+    let found: Vec<ClassedSequence> = found.into_iter().zip(&readable).filter(|(_, ok)| **ok).map(|(s, _)| s).collect();
     let class_names: Vec<String> = found.iter().map(|s| s.class.clone()).collect();
     {
         let mut sorted = class_names.clone();
@@ -531,22 +566,6 @@ pub fn evaluate(
             return Err(EvalError::NoQueries(root.display().to_string()));
         }
     }
-    let paths: Vec<PathBuf> = found.iter().map(|s| s.path.clone()).collect();
-    let runs = if options.stages {
-        // Keep strain and labels for the per-triangle stages; the events are the same either way.
-        let keep = Keep { strain: true, labels: true, st: false };
-        let done = AtomicUsize::new(0);
-        paths
-            .par_iter()
-            .map(|p| {
-                let run = batch::segment_sequence(p, config, keep, &mut |_, _| {});
-                progress(done.fetch_add(1, Ordering::Relaxed) + 1, paths.len());
-                run
-            })
-            .collect::<Result<Vec<_>, _>>()?
-    } else {
-        batch::segment_all(&paths, config, progress)?
-    };
     let mut timings = Timings { segment: start.elapsed().as_secs_f64(), ..Timings::default() };
     let names: Vec<String> = runs.iter().map(|r| r.name.clone()).collect();
     let (rho, stages) = if config.codebook.mode == "pairwise" {
@@ -610,6 +629,8 @@ pub fn evaluate(
         per_class,
         stages,
         timings,
+        warnings,
+        outcome,
     })
 }
 

@@ -11,6 +11,7 @@ use clap::Args;
 
 use strainmatch::eval::{EvalOptions, evaluate};
 use strainmatch::render;
+use strainmatch::report::Outcome;
 
 /// Arguments of `strainmatch eval`.
 #[derive(Args)]
@@ -24,7 +25,7 @@ pub struct EvalArgs {
     #[arg(long, value_name = "F.png")]
     heatmap: Option<PathBuf>,
     /// Write the text report here instead of stdout.
-    #[arg(long, value_name = "F.txt")]
+    #[arg(short = 'o', long = "out", visible_alias = "text", value_name = "F.txt")]
     text: Option<PathBuf>,
     /// Also score retrieval at each stage (graph size, raw GED embedding, PCA, k-means labels, alignment),
     /// to show which stage loses the information (library mode; a second GED embedding).
@@ -33,7 +34,11 @@ pub struct EvalArgs {
     /// Comma-separated classes whose queries get a score of their own (e.g. walk,run,dash,bow).
     #[arg(long, value_delimiter = ',')]
     focus: Vec<String>,
-    /// TOML configuration file.
+    /// Skip recordings that cannot be read and use those with rejected frames without them (listed; exit
+    /// code 3); without it, any such recording stops the command.
+    #[arg(long)]
+    keep_going: bool,
+    /// TOML configuration file (`strainmatch config` prints every key with its default and what it does).
     #[arg(long, value_name = "FILE")]
     config: Option<PathBuf>,
     /// Override one key, e.g. --set preset=paper (repeatable).
@@ -42,10 +47,18 @@ pub struct EvalArgs {
 }
 
 /// Runs `strainmatch eval`.
-pub fn run(args: EvalArgs) -> Result<()> {
+pub fn run(args: EvalArgs) -> Result<Outcome> {
     let config = strainmatch::config::Config::load(args.config.as_deref(), &args.set)?;
-    let options = EvalOptions { stages: args.stages, focus: args.focus.clone() };
-    let report = evaluate(&args.root, &config, &options, &|_, _| {})?;
+    let options = EvalOptions { stages: args.stages, focus: args.focus.clone(), keep_going: args.keep_going };
+    let bar = crate::progress_bar(0, "segment");
+    let report = evaluate(&args.root, &config, &options, &|done, total| {
+        bar.set_length(total as u64);
+        bar.set_position(done as u64);
+    })?;
+    bar.finish_and_clear();
+    for w in &report.warnings {
+        eprintln!("{w}");
+    }
     let text = report.to_text();
     match &args.text {
         Some(p) => fs::write(p, &text).with_context(|| format!("writing {}", p.display()))?,
@@ -59,5 +72,5 @@ pub fn run(args: EvalArgs) -> Result<()> {
             .write_png(p)
             .with_context(|| format!("writing {}", p.display()))?;
     }
-    Ok(())
+    Ok(report.outcome.clone())
 }

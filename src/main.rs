@@ -19,27 +19,37 @@ use strainmatch::checkpoint::Checkpoint;
 use strainmatch::codebook::Codebook;
 use strainmatch::config::Config;
 use strainmatch::events::{Envelope, Event, SCHEMA_VERSION};
+use strainmatch::live_view::{self, Console, LiveView};
 use strainmatch::mesh::Topology;
 use strainmatch::pipeline::{
     Ending, Input, Pipeline, PipelineState, PostStage, RunOptions, RunOutput, run_threaded_with,
 };
 use strainmatch::render;
+use strainmatch::report::{self, FrameTally, Outcome};
 use strainmatch::sources::replay::ReplaySource;
 use strainmatch::sources::watch::WatchSource;
 use strainmatch::sources::{FrameSource, SourceItem, SystemClock};
 use strainmatch::synth::{MotionKind, MotionParams, generate};
 
+/// Version and the commit it was built from (build.rs; "unknown commit" outside a git checkout).
+const VERSION: &str = env!("STRAINMATCH_VERSION");
+
 #[derive(Parser)]
 #[command(
     name = "strainmatch",
-    version,
+    version = VERSION,
+    after_long_help = report::EXIT_CODES_HELP,
     about = "Tell, live, which known motions an animated triangle mesh is performing."
 )]
 #[command(long_about = "Tell, live, which known motions an animated triangle mesh is performing.\n\n\
     Implements Luo, Cordier & Seo, \"Similarity of Deforming Meshes Based on Spatio-temporal Segmentation\" \
     (3DOR 2014) as a streaming processor: per-triangle strain, deformed/rigid labels, spatio-temporal \
     segments, key-frame graphs, a codebook of graph labels and Smith-Waterman matching.\n\n\
-    Logging: set RUST_LOG (e.g. RUST_LOG=strainmatch=debug).")]
+    Every command that writes a result takes -o/--out FILE for its main one (for segment, watch and replay: \
+    the events, which go to stdout without it); frame warnings and logs go to stderr.\n\n\
+    Logging: set RUST_LOG (e.g. RUST_LOG=strainmatch=debug). The method and its departures from the paper: \
+    docs/method.md in the source repository. Man page: `strainmatch man > strainmatch.1`; shell completions: \
+    `strainmatch completions bash` (or zsh, fish, elvish, powershell).")]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -48,7 +58,7 @@ struct Cli {
 /// Options every command takes.
 #[derive(Args, Clone, Default)]
 struct ConfigArgs {
-    /// TOML configuration file (every key is documented in config/default.toml).
+    /// TOML configuration file (`strainmatch config` prints every key with its default and what it does).
     #[arg(long, value_name = "FILE", global = true)]
     config: Option<PathBuf>,
     /// Override one key, e.g. --set segments.max_lag=unlimited (repeatable).
@@ -83,12 +93,19 @@ enum Command {
     Synth(SynthCommand),
     /// Retrieval quality over ROOT/CLASS/SEQUENCE: NN accuracy, mAP, within/between-class similarity.
     Eval(eval_cmd::EvalArgs),
+    /// Print a shell completion script (bash, zsh, fish, elvish, powershell) to stdout.
+    Completions {
+        /// The shell.
+        shell: clap_complete::Shell,
+    },
+    /// Print the man page (roff) to stdout: `strainmatch man > strainmatch.1`.
+    Man,
 }
 
 #[derive(Args)]
 struct DemoArgs {
     /// Output folder for the events, the library, the heat map and the space-time picture.
-    #[arg(long, default_value = "strainmatch-demo")]
+    #[arg(short, long, default_value = "strainmatch-demo")]
     out: PathBuf,
     /// No live view on the terminal.
     #[arg(long, short)]
@@ -107,12 +124,18 @@ enum LibraryCommand {
 
 #[derive(Args)]
 struct LibraryBuildArgs {
-    /// Reference recordings (directories of frames or .pc2 files); names come from the folder names.
-    #[arg(required = true)]
-    seqs: Vec<PathBuf>,
+    /// Reference recordings (directories of frames or .pc2 files), each PATH or NAME=PATH. A default name
+    /// is the folder or file name, with its parent folders when that name is generic (OBJ, frames, ...) or
+    /// given twice; two references with one name are an error.
+    #[arg(required = true, value_name = "[NAME=]SEQ")]
+    seqs: Vec<String>,
     /// Where to write the library (JSON).
     #[arg(short, long)]
     out: PathBuf,
+    /// Skip recordings that cannot be read and use those with rejected frames without them (they are
+    /// listed, and the exit code is 3); without it, any such recording stops the command.
+    #[arg(long)]
+    keep_going: bool,
     #[command(flatten)]
     config: ConfigArgs,
 }
@@ -121,16 +144,23 @@ struct LibraryBuildArgs {
 struct LibraryShowArgs {
     /// A library written by `library build`.
     library: PathBuf,
+    #[command(flatten)]
+    config: ConfigArgs,
 }
 
 #[derive(Args)]
 struct SimilarityArgs {
-    /// Recordings to compare.
-    #[arg(required = true)]
-    seqs: Vec<PathBuf>,
-    /// `library` (one codebook over all) or `pairwise` (one per pair); overrides codebook.mode.
-    #[arg(long)]
+    /// Recordings to compare, each PATH or NAME=PATH (names as in `library build`).
+    #[arg(required = true, value_name = "[NAME=]SEQ")]
+    seqs: Vec<String>,
+    /// `library` (one codebook over all) or `pairwise` (one per pair); overrides codebook.mode
+    /// [default: codebook.mode, which is library].
+    #[arg(long, value_parser = ["library", "pairwise"])]
     mode: Option<String>,
+    /// Skip recordings that cannot be read and use those with rejected frames without them (listed; exit
+    /// code 3).
+    #[arg(long)]
+    keep_going: bool,
     /// Write the matrix as CSV (stdout gets a table otherwise).
     #[arg(short, long, value_name = "matrix.csv")]
     out: Option<PathBuf>,
@@ -151,8 +181,11 @@ struct LiveCommon {
     #[arg(long, short)]
     library: Option<PathBuf>,
     /// Write events here instead of stdout (with --state, needed for an exact continuation of the log).
-    #[arg(long, value_name = "FILE")]
+    #[arg(long, short = 'o', visible_alias = "out", value_name = "FILE")]
     events: Option<PathBuf>,
+    /// No live view (on by default when stdout or stderr is a terminal). Frame warnings are still shown.
+    #[arg(long, short)]
+    quiet: bool,
     /// Save the whole pipeline state here every checkpoint.every frames and at shutdown; if the file
     /// exists, resume after the last input it holds and continue the event log exactly.
     #[arg(long, value_name = "FILE")]
@@ -191,7 +224,7 @@ struct SegmentArgs {
     /// A directory of per-frame OBJ/PLY files (ordered by the last number in the name), or a .pc2 file.
     seq: PathBuf,
     /// Write events here instead of stdout.
-    #[arg(long, value_name = "FILE")]
+    #[arg(long, short = 'o', visible_alias = "out", value_name = "FILE")]
     events: Option<PathBuf>,
     /// Excess strain, frames × triangles, f64 NPY.
     #[arg(long, value_name = "F.npy")]
@@ -203,7 +236,7 @@ struct SegmentArgs {
     #[arg(long, value_name = "F.npy")]
     dump_st: Option<PathBuf>,
     /// The space-time picture (time → right, triangles ↓; red deformed, blue rigid, pink segmented,
-    /// grey noise, yellow segment rectangles).
+    /// grey noise, yellow segment rectangles), with a title, frame and time ticks and a legend.
     #[arg(long, value_name = "F.png")]
     image: Option<PathBuf>,
     /// Write each key-frame graph as Graphviz DOT into this directory.
@@ -238,9 +271,12 @@ struct SynthSkinArgs {
     /// A mesh in the skeleton's rest pose to bind (OBJ or PLY); default: tubes around the bones.
     #[arg(long)]
     mesh: Option<PathBuf>,
-    /// Output directory.
+    /// Output directory (created; refused if it holds anything, unless --force).
     #[arg(short, long)]
     out: PathBuf,
+    /// Write into a non-empty output directory, removing the recordings already in it first.
+    #[arg(long)]
+    force: bool,
     /// Keep every K-th BVH frame.
     #[arg(long, default_value_t = 1)]
     every: usize,
@@ -256,9 +292,12 @@ struct SynthInterpolateArgs {
     /// Key poses in order (OBJ or PLY, same connectivity).
     #[arg(required = true)]
     poses: Vec<PathBuf>,
-    /// Output directory.
+    /// Output directory (created; refused if it holds anything, unless --force).
     #[arg(short, long)]
     out: PathBuf,
+    /// Write into a non-empty output directory, removing the recordings already in it first.
+    #[arg(long)]
+    force: bool,
     /// Frames from one key pose to the next.
     #[arg(long, default_value_t = 10)]
     frames_per_pose: usize,
@@ -267,14 +306,20 @@ struct SynthInterpolateArgs {
 }
 
 #[derive(Args)]
+#[command(allow_negative_numbers = true)]
 struct SynthMotionArgs {
     /// bend-middle (the paper's cylinder bending in the middle), bend-two (upper part, then lower part),
-    /// rigid (rotation + translation only), twist (a square bar twisting).
-    #[arg(value_parser = parse_motion)]
+    /// bend-both (two places at once, like a hip and a knee), rigid (rotation + translation only), twist (a
+    /// square bar twisting).
+    #[arg(value_parser = MotionKind::from_name)]
     kind: MotionKind,
-    /// Output directory (created); frames are written as 0000.obj, 0001.obj, ...
+    /// Output directory (created; refused if it holds anything, unless --force); frames are written as
+    /// 0000.obj, 0001.obj, ...
     #[arg(short, long)]
     out: PathBuf,
+    /// Write into a non-empty output directory, removing the recordings already in it first.
+    #[arg(long)]
+    force: bool,
     /// Vertices around the tube.
     #[arg(long, default_value_t = MotionParams::default().around)]
     around: usize,
@@ -290,8 +335,8 @@ struct SynthMotionArgs {
     /// Start phase, a fraction of a cycle.
     #[arg(long, default_value_t = MotionParams::default().phase)]
     phase: f64,
-    /// Vertex noise, a fraction of the bounding-box diagonal.
-    #[arg(long, default_value_t = MotionParams::default().noise)]
+    /// Vertex noise, a fraction of the bounding-box diagonal (at least 0).
+    #[arg(long, default_value_t = MotionParams::default().noise, value_parser = non_negative)]
     noise: f64,
     /// Noise seed.
     #[arg(long, default_value_t = MotionParams::default().seed)]
@@ -303,11 +348,12 @@ struct SynthMotionArgs {
     config: ConfigArgs,
 }
 
-fn parse_motion(s: &str) -> Result<MotionKind, String> {
-    MotionKind::ALL.into_iter().find(|k| k.name() == s).ok_or_else(|| {
-        let names: Vec<&str> = MotionKind::ALL.iter().map(|k| k.name()).collect();
-        format!("unknown motion {s:?}; one of {}", names.join(", "))
-    })
+fn non_negative(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v >= 0.0 && v.is_finite() => Ok(v),
+        Ok(v) => Err(format!("{v} is negative or not finite; give a number of at least 0")),
+        Err(e) => Err(format!("{s:?} is not a number ({e})")),
+    }
 }
 
 /// Writes events as JSON Lines with sequence numbers, counting the bytes written (for checkpoints).
@@ -373,7 +419,7 @@ fn progress_bar(total: u64, what: &str) -> ProgressBar {
     bar
 }
 
-fn cmd_segment(args: SegmentArgs) -> Result<()> {
+fn cmd_segment(args: SegmentArgs) -> Result<Outcome> {
     let config = args.config.load()?;
     let keep = Keep {
         strain: args.dump_strain.is_some(),
@@ -392,7 +438,11 @@ fn cmd_segment(args: SegmentArgs) -> Result<()> {
     bar.finish_and_clear();
     let mut writer = EventWriter::open(args.events.as_deref())?;
     let key_frames = run.key_frames().len();
+    let mut tally = FrameTally::new(config.input.on_error);
     for e in run.events.iter().cloned() {
+        if let Some(warning) = tally.observe(&e) {
+            eprintln!("{warning}");
+        }
         writer.write(e)?;
     }
     writer.flush()?;
@@ -411,8 +461,9 @@ fn cmd_segment(args: SegmentArgs) -> Result<()> {
             .with_context(|| format!("writing {}", p.display()))?;
     }
     if let Some(p) = &args.image {
-        let img = render::space_time_image(&run.labels, &run.st, &run.segment_boxes(), 1200);
-        img.write_png(p).with_context(|| format!("writing {}", p.display()))?;
+        let name = strainmatch::names::resolve_paths(std::slice::from_ref(&args.seq))?.remove(0).name;
+        let title = format!("{name}: {rows} frames x {n} triangles, {key_frames} key frames");
+        run.figure(&title).write_png(p).with_context(|| format!("writing {}", p.display()))?;
     }
     if let Some(dir) = &args.ply_dir {
         write_coloured_plys(&args.seq, dir, &config, &run)?;
@@ -425,7 +476,7 @@ fn cmd_segment(args: SegmentArgs) -> Result<()> {
         }
     }
     tracing::info!(sequence = %run.name, frames = rows, triangles = n, key_frames, "segmented");
-    Ok(())
+    Ok(tally.outcome())
 }
 
 fn cmd_synth(cmd: SynthCommand) -> Result<()> {
@@ -446,6 +497,7 @@ fn cmd_synth(cmd: SynthCommand) -> Result<()> {
             if params.frames == 0 {
                 bail!("--frames must be at least 1");
             }
+            prepare_out(&a.out, a.force)?;
             let seq = generate(a.kind, &params);
             write_obj_frames(&a.out, &seq.faces, &seq.frames)?;
             eprintln!(
@@ -468,6 +520,7 @@ fn cmd_synth(cmd: SynthCommand) -> Result<()> {
                 None => None,
             };
             let seq = strainmatch::motion::skin::skin_sequence(&bvh, mesh, a.every)?;
+            prepare_out(&a.out, a.force)?;
             match a.format.as_str() {
                 "obj" => write_obj_frames(&a.out, &seq.faces, &seq.frames)?,
                 "pc2" => {
@@ -508,11 +561,21 @@ fn cmd_synth(cmd: SynthCommand) -> Result<()> {
                 poses.push(m.positions);
             }
             let frames = strainmatch::motion::interpolate::interpolate_poses(&poses, a.frames_per_pose)?;
+            prepare_out(&a.out, a.force)?;
             write_obj_frames(&a.out, faces.as_deref().unwrap_or_default(), &frames)?;
             eprintln!("wrote {} frames to {}", frames.len(), a.out.display());
             Ok(())
         }
     }
+}
+
+/// Creates `dir` or checks that it may be written ([`strainmatch::outdir`]); says what --force removed.
+fn prepare_out(dir: &Path, force: bool) -> Result<()> {
+    let removed = strainmatch::outdir::prepare(dir, force)?;
+    if !removed.is_empty() {
+        eprintln!("--force: removed {} recording file(s) from {}", removed.len(), dir.display());
+    }
+    Ok(())
 }
 
 /// Writes every processed frame of `seq` as `DIR/frame_NNNNN.ply`, faces coloured by their label and ST.
@@ -553,78 +616,35 @@ fn write_obj_frames(dir: &Path, faces: &[[u32; 3]], frames: &[Vec<strainmatch::m
     Ok(())
 }
 
-/// Shows, on the terminal, which reference matches now and when that changes.
-#[derive(Default)]
-struct LiveView {
-    current: Option<String>,
-    enabled: bool,
-}
-
-impl LiveView {
-    fn new(enabled: bool) -> Self {
-        Self { current: None, enabled }
-    }
-
-    fn show(&mut self, event: &Event) {
-        if !self.enabled {
-            return;
-        }
-        match event {
-            Event::Match { frame, time, best, .. } => {
-                let Some(top) = best.first() else { return };
-                let others: Vec<String> =
-                    best.iter().skip(1).map(|b| format!("{} {:.0}%", b.reference, 100.0 * b.rho)).collect();
-                // A change of class (the name up to its first '/') is what a person watches for.
-                let class = |n: &str| n.split('/').next().unwrap_or(n).to_string();
-                let changed = self.current.as_deref().map(class) != Some(class(&top.reference));
-                let marker = if changed { "▶" } else { " " };
-                eprintln!(
-                    "{marker} t={time:7.2}s frame {frame:>6}  {:<28} ρ {:>5.1}%  δ {:>7.3}   {}",
-                    top.reference,
-                    100.0 * top.rho,
-                    top.delta,
-                    others.join(", ")
-                );
-                if changed {
-                    if let Some(old) = &self.current {
-                        eprintln!("  (switched from {old})");
-                    }
-                    self.current = Some(top.reference.clone());
-                }
-            }
-            Event::FrameError { origin, message } => eprintln!("! {origin}: {message}"),
-            Event::Gap { after_number, missing } => {
-                eprintln!("! gap after frame file {after_number}: {} missing", missing.len())
-            }
-            Event::Summary { frames, key_frames, errors, .. } => {
-                eprintln!("done: {frames} frames, {key_frames} key frames, {errors} errors")
-            }
-            _ => {}
-        }
-    }
-}
-
 fn stderr_is_terminal() -> bool {
     use std::io::IsTerminal;
     std::io::stderr().is_terminal()
 }
 
-fn cmd_demo(args: DemoArgs) -> Result<()> {
+fn stdout_is_terminal() -> bool {
+    use std::io::IsTerminal;
+    std::io::stdout().is_terminal()
+}
+
+fn cmd_demo(args: DemoArgs) -> Result<Outcome> {
     let mut sets: Vec<String> = strainmatch::demo::DEMO_OVERRIDES.iter().map(|s| s.to_string()).collect();
     sets.extend(args.config.set.iter().cloned());
     let config = Config::load(args.config.config.as_deref(), &sets)?;
     let out = &args.out;
     fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    let mut view = LiveView::new(!args.quiet);
+    // The demo's view is its output: on stdout, every match shown, no status line (the stream is fast).
+    let view = (!args.quiet).then(|| (LiveView::new(true), live_view::ViewTarget::Stdout));
+    let mut console = Console::new(view, false, FrameTally::new(config.input.on_error));
     if !args.quiet {
-        eprintln!(
+        println!(
             "strainmatch demo: a library of 3 motions × 4 variants (bend in the middle, bend at two places, twist"
         );
-        eprintln!(
+        println!(
             "at the end), then a live stream: bend-middle for 2 cycles, then twist. Best reference per key frame:"
         );
     }
-    let result = strainmatch::demo::run_demo(&config, &mut |e| view.show(e))?;
+    let result = strainmatch::demo::run_demo(&config, &mut |e| console.event(e))?;
+    let outcome = console.finish();
     let mut writer = EventWriter::open(Some(&out.join("events.jsonl")))?;
     for e in &result.live_events {
         writer.write(e.clone())?;
@@ -635,10 +655,9 @@ fn cmd_demo(args: DemoArgs) -> Result<()> {
     render::heat_map(&r.names, &r.rho, None).write_png(&out.join("similarity.png"))?;
     fs::write(out.join("similarity.csv"), matrix_csv(&r.names, &r.rho))?;
     let live = &result.live_run;
-    render::space_time_image(&live.labels, &live.st, &live.segment_boxes(), 1200)
-        .write_png(&out.join("space_time.png"))?;
+    live.figure("demo live stream: bend-middle, then twist").write_png(&out.join("space_time.png"))?;
     let latency = result.switch_latency();
-    eprintln!(
+    println!(
         "\nthe motion changed at frame {}; the live view switched to {} {}.",
         result.change_frame,
         result.live_classes.1,
@@ -647,11 +666,11 @@ fn cmd_demo(args: DemoArgs) -> Result<()> {
             None => "not at all".into(),
         }
     );
-    eprintln!(
+    println!(
         "wrote events.jsonl, library.json, similarity.png, similarity.csv and space_time.png to {}",
         out.display()
     );
-    Ok(())
+    Ok(outcome)
 }
 
 fn matrix_csv(names: &[String], m: &[Vec<f64>]) -> String {
@@ -672,16 +691,35 @@ fn matrix_csv(names: &[String], m: &[Vec<f64>]) -> String {
     out
 }
 
-fn segment_with_progress(seqs: &[PathBuf], config: &Config) -> Result<Vec<strainmatch::batch::SequenceRun>> {
-    let bar = progress_bar(seqs.len() as u64, "segment");
-    let runs = strainmatch::batch::segment_all(seqs, config, &|done, _| bar.set_position(done as u64))?;
+/// Names the recordings (`NAME=PATH` or unique defaults), segments them with a progress bar, shows each
+/// frame warning, and applies the batch policy ([`report::check_batch`]): refuse any recording with
+/// problems unless `keep_going`.
+fn segment_named(
+    args: &[String],
+    config: &Config,
+    keep_going: bool,
+) -> Result<(Vec<strainmatch::batch::SequenceRun>, Outcome)> {
+    let named = strainmatch::names::resolve(args)?;
+    let paths: Vec<PathBuf> = named.iter().map(|n| n.path.clone()).collect();
+    let names: Vec<String> = named.iter().map(|n| n.name.clone()).collect();
+    let bar = progress_bar(paths.len() as u64, "segment");
+    let mut results = strainmatch::batch::segment_each(&paths, config, &|done, _| bar.set_position(done as u64));
     bar.finish_and_clear();
-    Ok(runs)
+    for (run, name) in results.iter_mut().zip(&names) {
+        if let Ok(run) = run {
+            run.name = name.clone();
+            for (origin, message) in report::frame_errors(run) {
+                let e = Event::FrameError { origin: origin.into(), message: message.into() };
+                eprintln!("{}", report::warning_for(&e).unwrap_or_default());
+            }
+        }
+    }
+    Ok(report::check_batch(&names, &paths, results, keep_going)?)
 }
 
-fn cmd_library_build(args: LibraryBuildArgs) -> Result<()> {
+fn cmd_library_build(args: LibraryBuildArgs) -> Result<Outcome> {
     let config = args.config.load()?;
-    let runs = segment_with_progress(&args.seqs, &config)?;
+    let (runs, outcome) = segment_named(&args.seqs, &config, args.keep_going)?;
     let bar = progress_bar(0, "embed");
     let progress = |done: usize, total: usize| {
         bar.set_length(total as u64);
@@ -700,10 +738,11 @@ fn cmd_library_build(args: LibraryBuildArgs) -> Result<()> {
         codebook.k(),
         codebook.pca.components()
     );
-    Ok(())
+    Ok(outcome)
 }
 
 fn cmd_library_show(args: LibraryShowArgs) -> Result<()> {
+    args.config.load()?;
     let cb = strainmatch::codebook::Codebook::load(&args.library)?;
     let mut out = std::io::stdout().lock();
     writeln!(out, "library {}", args.library.display())?;
@@ -728,13 +767,13 @@ fn cmd_library_show(args: LibraryShowArgs) -> Result<()> {
     Ok(())
 }
 
-fn cmd_similarity(args: SimilarityArgs) -> Result<()> {
+fn cmd_similarity(args: SimilarityArgs) -> Result<Outcome> {
     let mut sets = args.config.set.clone();
     if let Some(m) = &args.mode {
         sets.push(format!("codebook.mode={m}"));
     }
     let config = Config::load(args.config.config.as_deref(), &sets)?;
-    let runs = segment_with_progress(&args.seqs, &config)?;
+    let (runs, outcome) = segment_named(&args.seqs, &config, args.keep_going)?;
     let report = strainmatch::batch::similarity(&runs, &config)?;
     match &args.out {
         Some(p) => {
@@ -765,7 +804,7 @@ fn cmd_similarity(args: SimilarityArgs) -> Result<()> {
     if let Some(p) = &args.explain {
         fs::write(p, serde_json::to_string_pretty(&report)?).with_context(|| format!("writing {}", p.display()))?;
     }
-    Ok(())
+    Ok(outcome)
 }
 
 /// Shutdown flag set by SIGINT and SIGTERM: sources stop, the pipeline drains, the run ends cleanly.
@@ -846,8 +885,13 @@ fn run_live(
     start: LiveStart,
     shutdown: Arc<AtomicBool>,
     stop_reading_on_shutdown: bool,
-) -> Result<()> {
+) -> Result<Outcome> {
     let LiveStart { codebook, fingerprint, pipeline, mut writer, consumed, .. } = start;
+    let target = live_view::view_target(args.quiet, args.events.is_none(), stdout_is_terminal(), stderr_is_terminal());
+    let view_on = target.is_some();
+    let mut console =
+        Console::new(target.map(|t| (LiveView::new(false), t)), true, FrameTally::new(config.input.on_error));
+    let frames_wanted = config.events.frames;
     let mut early = Vec::new();
     let (pipeline, first) = match pipeline {
         Some(p) => (p, None),
@@ -857,21 +901,24 @@ fn run_live(
                     Some(SourceItem::Frame(f)) => break f,
                     Some(item) => early.push(Input::from(item)),
                     // Stopped before anything arrived: nothing to do.
-                    None if shutdown.load(Ordering::Relaxed) => return Ok(()),
+                    None if shutdown.load(Ordering::Relaxed) => return Ok(Outcome::clean()),
                     None => bail!("the stream ended before its first readable frame"),
                 }
             };
             let faces = first.faces.clone().context("the first frame carries no faces")?;
             let topology = Topology::from_shared(first.positions.len(), faces)
                 .map_err(|e| anyhow::anyhow!("{}: {e}", first.origin))?;
-            let mut pipeline = Pipeline::new(&topology, config)?;
+            // The live view's status line counts frames: it needs the frame events, which are then left out
+            // of the log unless events.frames asks for them.
+            let mut with_frames = config.clone();
+            with_frames.events.frames |= view_on;
+            let mut pipeline = Pipeline::new(&topology, &with_frames)?;
             if let Some(cb) = &codebook {
                 pipeline.set_post(PostStage::with_codebook(cb.clone(), config)?);
             }
             (pipeline, Some(first))
         }
     };
-    let mut view = LiveView::new(args.events.is_some() && stderr_is_terminal());
     let flag = shutdown.clone();
     let rest = std::iter::from_fn(move || {
         // A watch source drains what is complete and ends by itself on shutdown; a replay stops reading.
@@ -908,9 +955,11 @@ fn run_live(
     run_threaded_with(pipeline, inputs, options, &ending, |out| -> Result<()> {
         match out {
             RunOutput::Event(e) => {
-                view.show(&e);
-                writer.write(e)?;
-                writer.flush()?;
+                console.event(&e);
+                if frames_wanted || !matches!(e, Event::Frame { .. }) {
+                    writer.write(e)?;
+                    writer.flush()?;
+                }
             }
             RunOutput::Checkpoint(state) => save(Some(*state), &mut writer)?,
             // A finished stream is marked so, so that a restart does not run it twice.
@@ -920,7 +969,7 @@ fn run_live(
         Ok(())
     })?;
     writer.flush()?;
-    Ok(())
+    Ok(console.finish())
 }
 
 /// Live commands cannot take the whole-sequence σ: say so before watching or reading anything.
@@ -931,21 +980,21 @@ fn check_live_config(config: &Config) -> Result<()> {
     Ok(())
 }
 
-fn cmd_watch(args: LiveArgs) -> Result<()> {
+fn cmd_watch(args: LiveArgs) -> Result<Outcome> {
     let config = args.config.load()?;
     check_live_config(&config)?;
     let shutdown = shutdown_flag()?;
-    let Some(start) = live_start(&args.live)? else { return Ok(()) };
+    let Some(start) = live_start(&args.live)? else { return Ok(Outcome::clean()) };
     let source = WatchSource::start(&args.dir, &config.input, &config.watch, shutdown.clone(), start.resume_after)?;
     eprintln!("watching {} (SIGINT or SIGTERM to stop)", args.dir.display());
     run_live(Box::new(source), &args.live, &config, start, shutdown, false)
 }
 
-fn cmd_replay(args: ReplayArgs) -> Result<()> {
+fn cmd_replay(args: ReplayArgs) -> Result<Outcome> {
     let config = args.config.load()?;
     check_live_config(&config)?;
     let shutdown = shutdown_flag()?;
-    let Some(start) = live_start(&args.live)? else { return Ok(()) };
+    let Some(start) = live_start(&args.live)? else { return Ok(Outcome::clean()) };
     let mut source = ReplaySource::open(&args.seq, &config.input, start.resume_after)?;
     if args.realtime {
         source = source.with_pacing(Box::new(SystemClock::new()));
@@ -964,24 +1013,46 @@ fn main() {
                 .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
         )
         .with_writer(std::io::stderr)
+        .with_ansi(stderr_is_terminal())
         .init();
     let cli = Cli::parse();
+    let clean = |r: Result<()>| r.map(|()| Outcome::clean());
     let result = match cli.command {
         Command::Demo(a) => cmd_demo(a),
         Command::Segment(a) => cmd_segment(a),
         Command::Library(LibraryCommand::Build(a)) => cmd_library_build(a),
-        Command::Library(LibraryCommand::Show(a)) => cmd_library_show(a),
+        Command::Library(LibraryCommand::Show(a)) => clean(cmd_library_show(a)),
         Command::Similarity(a) => cmd_similarity(a),
         Command::Watch(a) => cmd_watch(a),
         Command::Replay(a) => cmd_replay(a),
-        Command::Synth(c) => cmd_synth(c),
+        Command::Synth(c) => clean(cmd_synth(c)),
         Command::Eval(a) => eval_cmd::run(a),
+        Command::Completions { shell } => clean(print_completions(shell)),
+        Command::Man => clean(print_man_page()),
     };
-    if let Err(e) = result {
-        if is_broken_pipe(&e) {
-            std::process::exit(0);
+    match result {
+        Ok(outcome) => {
+            for line in outcome.closing_lines() {
+                eprintln!("{line}");
+            }
+            std::process::exit(outcome.exit_code());
         }
-        eprintln!("error: {e:#}");
-        std::process::exit(1);
+        Err(e) if is_broken_pipe(&e) => std::process::exit(report::EXIT_OK),
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            std::process::exit(report::EXIT_FAILED);
+        }
     }
+}
+
+fn print_completions(shell: clap_complete::Shell) -> Result<()> {
+    use clap::CommandFactory;
+    clap_complete::generate(shell, &mut Cli::command(), "strainmatch", &mut std::io::stdout().lock());
+    Ok(())
+}
+
+fn print_man_page() -> Result<()> {
+    use clap::CommandFactory;
+    clap_mangen::Man::new(Cli::command()).render(&mut std::io::stdout().lock())?;
+    Ok(())
 }

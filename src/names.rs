@@ -45,9 +45,10 @@ pub struct NamedPath {
 pub enum NameError {
     /// Two recordings would have one name.
     #[error(
-        "two references would both be called {name:?}: {} and {}; name them with NAME=PATH (e.g. {name}-2={})",
+        "two references would both be called {name:?}: {} and {}; name them with NAME=PATH (e.g. {}-2={})",
         first.display(),
         second.display(),
+        name.rsplit('/').next().unwrap_or(name),
         second.display()
     )]
     Duplicate {
@@ -209,10 +210,7 @@ mod tests {
         let text = e.to_string();
         assert!(text.contains("/d/a/take and /d/a/take"), "{text}");
         let e = names(&["x=/d/one", "x=/d/two"]).unwrap_err();
-        assert_eq!(
-            e,
-            NameError::Duplicate { name: "x".into(), first: "/d/one".into(), second: "/d/two".into() }
-        );
+        assert_eq!(e, NameError::Duplicate { name: "x".into(), first: "/d/one".into(), second: "/d/two".into() });
         assert!(matches!(names(&["=/d/one"]), Err(NameError::BadName { .. })));
     }
 }

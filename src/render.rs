@@ -327,7 +327,13 @@ pub fn tick_step(span: u64, max_ticks: usize) -> u64 {
 }
 
 fn format_time(t: f64) -> String {
-    if t.abs() >= 100.0 { format!("{t:.0}") } else if t.abs() >= 10.0 { format!("{t:.1}") } else { format!("{t:.2}") }
+    if t.abs() >= 100.0 {
+        format!("{t:.0}")
+    } else if t.abs() >= 10.0 {
+        format!("{t:.1}")
+    } else {
+        format!("{t:.2}")
+    }
 }
 
 /// The space-time figure: [`space_time_image`] framed, with a title, frame numbers and times under it,
@@ -343,7 +349,8 @@ pub fn space_time_figure(st: &SpaceTime<'_>, max_rows: usize) -> (RgbImage, Figu
         .step_by(tri_step as usize)
         .map(|t| (if n == 0 { 0 } else { t * plot_img.height / n.max(1) }, t.to_string()))
         .collect();
-    let label_w = tri_labels.iter().map(|(_, l)| text_width(l, scale)).max().unwrap_or(8).max(text_width("time s", scale));
+    let label_w =
+        tri_labels.iter().map(|(_, l)| text_width(l, scale)).max().unwrap_or(8).max(text_width("time s", scale));
     let left = 10 + label_w + 8;
     let title_h = 5 * 3 + 10;
     let marks_h = 12;

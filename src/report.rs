@@ -76,7 +76,7 @@ impl Outcome {
             out.push(format!("warning: skipped sequence {s}"));
         }
         for s in &self.sequences_truncated {
-            out.push(format!("warning: used sequence {s} without its rejected frames"));
+            out.push(format!("warning: truncated sequence {s}, used without them"));
         }
         let plural = |n: u64| if n == 1 { "" } else { "s" };
         if self.stopped {
@@ -188,16 +188,20 @@ pub enum ProblemKind {
     },
 }
 
+/// `name (path)`, or the path alone when the name is the path.
+fn label(name: &str, path: &std::path::Path) -> String {
+    let p = path.display().to_string();
+    if p == name || p.trim_end_matches('/') == name { p } else { format!("{name} ({p})") }
+}
+
 impl std::fmt::Display for SequenceProblem {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let who = label(&self.name, &self.path);
         match &self.what {
-            ProblemKind::Unreadable(why) => write!(f, "{} ({}): cannot be read: {why}", self.name, self.path.display()),
-            ProblemKind::FrameErrors { count, first } => write!(
-                f,
-                "{} ({}): {count} frame(s) rejected, the first: {first}",
-                self.name,
-                self.path.display()
-            ),
+            ProblemKind::Unreadable(why) => write!(f, "{who}: cannot be read: {why}"),
+            ProblemKind::FrameErrors { count, first } => {
+                write!(f, "{who}: {count} frame(s) rejected, the first: {first}")
+            }
         }
     }
 }
@@ -260,15 +264,15 @@ pub fn check_batch(
                     });
                     outcome.frames_skipped += errors.len() as u64;
                     outcome.sequences_truncated.push(format!(
-                        "{name} ({}): {} frame(s) rejected",
-                        path.display(),
+                        "{}: {} frame(s) rejected",
+                        label(name, path),
                         errors.len()
                     ));
                 }
                 runs.push(run);
             }
             Err(e) => {
-                outcome.sequences_skipped.push(format!("{name} ({}): {e}", path.display()));
+                outcome.sequences_skipped.push(format!("{}: {e}", label(name, path)));
                 problems.push(SequenceProblem {
                     name: name.clone(),
                     path: path.clone(),

@@ -61,7 +61,7 @@ fn empty_roots_and_roots_without_queries_are_clear_errors() {
 fn synthetic_classes_are_retrieved_and_the_report_is_consistent() {
     let tmp = tempfile::tempdir().unwrap();
     tree(tmp.path());
-    let options = EvalOptions { stages: true, focus: vec!["bend".into()] };
+    let options = EvalOptions { stages: true, focus: vec!["bend".into()], ..Default::default() };
     for preset in ["strainmatch", "paper"] {
         let config = Config::load(None, &[format!("preset={preset}")]).unwrap();
         let r = evaluate(tmp.path(), &config, &options, &|_, _| {}).unwrap();

@@ -50,7 +50,7 @@ pub enum CodebookError {
     #[error(transparent)]
     Pca(#[from] PcaError),
     /// The file could not be read or written.
-    #[error("codebook {path}: {reason}")]
+    #[error("library {path}: {reason}")]
     Io {
         /// File path.
         path: String,
@@ -58,7 +58,7 @@ pub enum CodebookError {
         reason: String,
     },
     /// The text is not JSON or does not have the codebook's fields.
-    #[error("codebook {origin}: not a valid codebook file: {reason}")]
+    #[error("library {origin}: not a valid library file (from `strainmatch library build`): {reason}")]
     Json {
         /// File path or `(string)`.
         origin: String,
@@ -66,7 +66,9 @@ pub enum CodebookError {
         reason: String,
     },
     /// The `"format"` field is not `strainmatch-codebook`.
-    #[error("codebook {origin}: \"format\" is {found:?}, expected \"strainmatch-codebook\" (is this a codebook file?)")]
+    #[error(
+        "library {origin}: \"format\" is {found:?}, expected \"strainmatch-codebook\" (is this a library file from `strainmatch library build`?)"
+    )]
     Format {
         /// File path or `(string)`.
         origin: String,
@@ -75,7 +77,7 @@ pub enum CodebookError {
     },
     /// The `"version"` field is not one this build reads.
     #[error(
-        "codebook {origin}: version {found} is not supported (this build reads version {supported}); rebuild it with `strainmatch library build`"
+        "library {origin}: version {found} is not supported (this build reads version {supported}); rebuild it with `strainmatch library build`"
     )]
     Version {
         /// File path or `(string)`.
@@ -86,9 +88,7 @@ pub enum CodebookError {
         supported: u64,
     },
     /// Sizes or values that do not fit together.
-    #[error(
-        "codebook {origin}: {what}; the file is damaged or was edited: rebuild it with `strainmatch library build`"
-    )]
+    #[error("library {origin}: {what}; the file is damaged or was edited: rebuild it with `strainmatch library build`")]
     Inconsistent {
         /// File path or `(string)`.
         origin: String,

@@ -48,6 +48,14 @@ impl ReplaySource {
     /// Opens a directory of frame files, or a `.pc2` file whose mesh is the `.obj` or `.ply` of the same
     /// stem beside it (else use [`ReplaySource::open_pc2`]). `resume_after = Some(i)` skips positions `<= i`.
     pub fn open(path: &Path, input: &InputSettings, resume_after: Option<u64>) -> Result<Self, ReadError> {
+        if std::fs::metadata(path).is_err() {
+            return Err(ReadError::Content {
+                origin: path.display().to_string(),
+                reason: "no such file or directory (a recording is a directory of frame files or a .pc2 point \
+                         cache)"
+                    .into(),
+            });
+        }
         if path.is_dir() {
             let mut files = list_frame_files(path)?;
             // A directory that `watch` followed keeps its rejected files in `rejected/`; they keep their
@@ -74,7 +82,7 @@ impl ReplaySource {
         if !is_pc2 {
             return Err(ReadError::Content {
                 origin: path.display().to_string(),
-                reason: "a recording is a directory of frame files or a .pc2 point cache".into(),
+                reason: "not a recording: a recording is a directory of frame files or a .pc2 point cache".into(),
             });
         }
         let mesh = ["obj", "ply", "OBJ", "PLY"].iter().map(|e| path.with_extension(e)).find(|p| p.is_file());
@@ -82,9 +90,11 @@ impl ReplaySource {
             Some(mesh) => Self::open_pc2(path, &mesh, input, resume_after),
             None => Err(ReadError::Content {
                 origin: path.display().to_string(),
-                reason: "a PC2 file carries no faces and no .obj or .ply of the same name lies beside it; \
-                         name the mesh explicitly"
-                    .into(),
+                reason: format!(
+                    "a PC2 file carries no faces, and no .obj or .ply of the same name lies beside it; put the \
+                     mesh the cache was made from there as {}",
+                    path.with_extension("obj").display()
+                ),
             }),
         }
     }
