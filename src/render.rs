@@ -406,7 +406,7 @@ pub fn space_time_figure(st: &SpaceTime<'_>, max_rows: usize) -> (RgbImage, Figu
         img.text(left - 8 - text_width(label, scale), ty, label, scale, INK);
     }
     // Frame and time axis: a tick under every column whose frame is a multiple of the step.
-    let col_w = if frames == 0 { 1 } else { plot_img.width / frames };
+    let col_w = plot_img.width.checked_div(frames).unwrap_or(1);
     let span = match (st.frames.first(), st.frames.last()) {
         (Some(a), Some(b)) => b.saturating_sub(*a) + 1,
         _ => frames as u64,
@@ -588,7 +588,9 @@ mod tests {
         assert!(ink, "the scale has labels");
     }
 
-    fn figure_input(frames: usize, n: usize) -> (Vec<Vec<bool>>, Vec<Vec<bool>>, Vec<u64>, Vec<f64>) {
+    type FigureInput = (Vec<Vec<bool>>, Vec<Vec<bool>>, Vec<u64>, Vec<f64>);
+
+    fn figure_input(frames: usize, n: usize) -> FigureInput {
         let mut d = vec![vec![false; n]; frames];
         for row in d.iter_mut().take(frames / 2).skip(2) {
             for t in row.iter_mut().take(n / 2) {
