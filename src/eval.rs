@@ -30,6 +30,7 @@ use crate::config::Config;
 use crate::graph::KeyFrameGraph;
 use crate::graph::ged::{Ged, distance_matrix};
 use crate::pipeline::reference_symbols;
+use crate::report::pipe_table;
 
 /// Why an evaluation failed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -654,11 +655,15 @@ impl EvalReport {
             c.codebook.mode,
             c.labels.smoothing
         );
-        out += "NN accuracy | mAP | within | between | chance NN | seconds\n";
-        out += &format!(
-            "{:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.1}\n",
-            r.nn_accuracy, r.map, r.within, r.between, self.chance_nn_accuracy, self.timings.total
-        );
+        let headline = vec![
+            format!("{:.3}", r.nn_accuracy),
+            format!("{:.3}", r.map),
+            format!("{:.3}", r.within),
+            format!("{:.3}", r.between),
+            format!("{:.3}", self.chance_nn_accuracy),
+            format!("{:.1}", self.timings.total),
+        ];
+        out += &pipe_table(&["NN accuracy", "mAP", "within", "between", "chance NN", "seconds"], &[headline]);
         if let Some(f) = &self.focus {
             out += &format!(
                 "focus {}: {} queries, NN accuracy {:.3}, mAP {:.3}\n",
@@ -673,35 +678,63 @@ impl EvalReport {
             "timings (s): segment {:.1}, codebook {:.1}, align {:.1}, stages {:.1}, total {:.1}\n\n",
             t.segment, t.codebook, t.align, t.stages, t.total
         );
-        out += "class | sequences | queries | NN hits | mAP | within | between\n";
-        for p in &self.per_class {
-            out += &format!(
-                "{} | {} | {} | {} | {:.3} | {:.3} | {:.3}\n",
-                p.class, p.sequences, p.queries, p.nn_hits, p.map, p.within, p.between
-            );
-        }
+        let rows: Vec<Vec<String>> = self
+            .per_class
+            .iter()
+            .map(|p| {
+                vec![
+                    p.class.clone(),
+                    p.sequences.to_string(),
+                    p.queries.to_string(),
+                    p.nn_hits.to_string(),
+                    format!("{:.3}", p.map),
+                    format!("{:.3}", p.within),
+                    format!("{:.3}", p.between),
+                ]
+            })
+            .collect();
+        out += &pipe_table(&["class", "sequences", "queries", "NN hits", "mAP", "within", "between"], &rows);
         if !self.stages.is_empty() {
-            out += "\nstage | NN accuracy | mAP | focus NN accuracy | focus mAP\n";
-            for s in &self.stages {
-                let (fa, fm) = s
-                    .focus
-                    .as_ref()
-                    .map_or(("-".into(), "-".into()), |f| (format!("{:.3}", f.nn_accuracy), format!("{:.3}", f.map)));
-                out +=
-                    &format!("{} | {:.3} | {:.3} | {fa} | {fm}\n", s.stage, s.retrieval.nn_accuracy, s.retrieval.map);
-            }
+            let rows: Vec<Vec<String>> = self
+                .stages
+                .iter()
+                .map(|s| {
+                    let (fa, fm) = s.focus.as_ref().map_or(("-".into(), "-".into()), |f| {
+                        (format!("{:.3}", f.nn_accuracy), format!("{:.3}", f.map))
+                    });
+                    vec![
+                        s.stage.clone(),
+                        format!("{:.3}", s.retrieval.nn_accuracy),
+                        format!("{:.3}", s.retrieval.map),
+                        fa,
+                        fm,
+                    ]
+                })
+                .collect();
+            out += "\n";
+            out += &pipe_table(&["stage", "NN accuracy", "mAP", "focus NN accuracy", "focus mAP"], &rows);
         }
-        out += "\nsequence | class | frames | key frames | mean nodes | nearest | AP\n";
-        for s in &self.sequences {
-            let nearest = s
-                .nearest
-                .map_or("-".to_string(), |j| format!("{} ({})", self.sequences[j].name, self.sequences[j].class));
-            let ap = s.average_precision.map_or("-".to_string(), |a| format!("{a:.3}"));
-            out += &format!(
-                "{} | {} | {} | {} | {:.1} | {} | {}\n",
-                s.name, s.class, s.frames, s.key_frames, s.mean_nodes, nearest, ap
-            );
-        }
+        let rows: Vec<Vec<String>> = self
+            .sequences
+            .iter()
+            .map(|s| {
+                let nearest = s
+                    .nearest
+                    .map_or("-".to_string(), |j| format!("{} ({})", self.sequences[j].name, self.sequences[j].class));
+                let ap = s.average_precision.map_or("-".to_string(), |a| format!("{a:.3}"));
+                vec![
+                    s.name.clone(),
+                    s.class.clone(),
+                    s.frames.to_string(),
+                    s.key_frames.to_string(),
+                    format!("{:.1}", s.mean_nodes),
+                    nearest,
+                    ap,
+                ]
+            })
+            .collect();
+        out += "\n";
+        out += &pipe_table(&["sequence", "class", "frames", "key frames", "mean nodes", "nearest", "AP"], &rows);
         out
     }
 

@@ -350,7 +350,7 @@ pub fn space_time_figure(st: &SpaceTime<'_>, max_rows: usize) -> (RgbImage, Figu
         .map(|t| (if n == 0 { 0 } else { t * plot_img.height / n.max(1) }, t.to_string()))
         .collect();
     let label_w =
-        tri_labels.iter().map(|(_, l)| text_width(l, scale)).max().unwrap_or(8).max(text_width("time s", scale));
+        tri_labels.iter().map(|(_, l)| text_width(l, scale)).max().unwrap_or(8).max(text_width("t (s)", scale));
     let left = 10 + label_w + 8;
     let title_h = 5 * 3 + 10;
     let marks_h = 12;
@@ -414,7 +414,7 @@ pub fn space_time_figure(st: &SpaceTime<'_>, max_rows: usize) -> (RgbImage, Figu
     let frame_step = tick_step(span, (plot_img.width / 56).max(2));
     let axis_y = top + plot_img.height + 1;
     img.text(10, axis_y + 6, "frame", scale, INK);
-    img.text(10, axis_y + 6 + line, "time s", scale, INK);
+    img.text(10, axis_y + 6 + line, "t (s)", scale, INK);
     let mut next_free = left;
     for (col, &f) in st.frames.iter().enumerate().take(frames) {
         if f % frame_step != 0 {

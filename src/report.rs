@@ -290,9 +290,53 @@ pub fn check_batch(
     Ok((runs, outcome))
 }
 
+/// A text table with `|` between columns, every column as wide as its widest cell (numbers right-aligned,
+/// text left-aligned), so that it reads as a table in a terminal and still splits on `|`.
+pub fn pipe_table(header: &[&str], rows: &[Vec<String>]) -> String {
+    let width = |s: &str| s.chars().count();
+    let columns = header.len().max(rows.iter().map(Vec::len).max().unwrap_or(0));
+    let mut widths = vec![0; columns];
+    for (i, h) in header.iter().enumerate() {
+        widths[i] = width(h);
+    }
+    for row in rows {
+        for (i, cell) in row.iter().enumerate() {
+            widths[i] = widths[i].max(width(cell));
+        }
+    }
+    let is_number = |s: &str| s.trim_end_matches('%').parse::<f64>().is_ok() || s == "-";
+    let line = |cells: &mut dyn Iterator<Item = &str>| -> String {
+        let padded: Vec<String> = cells
+            .enumerate()
+            .map(|(i, c)| {
+                let pad = " ".repeat(widths[i] - width(c));
+                if is_number(c) { format!("{pad}{c}") } else { format!("{c}{pad}") }
+            })
+            .collect();
+        padded.join(" | ").trim_end().to_string() + "\n"
+    };
+    let mut out = line(&mut header.iter().copied());
+    for row in rows {
+        out += &line(&mut row.iter().map(String::as_str));
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn pipe_tables_are_aligned() {
+        let t = pipe_table(
+            &["class", "mAP"],
+            &[vec!["walk".into(), "0.5".into()], vec!["dash-long".into(), "10.25".into()]],
+        );
+        let lines: Vec<&str> = t.lines().collect();
+        assert_eq!(lines, ["class     |   mAP", "walk      |   0.5", "dash-long | 10.25"]);
+        let bars: Vec<usize> = lines.iter().map(|l| l.find('|').unwrap()).collect();
+        assert!(bars.windows(2).all(|w| w[0] == w[1]));
+    }
 
     fn frame_error(origin: &str) -> Event {
         Event::FrameError { origin: origin.into(), message: format!("{origin}:3: vertex x is not a number") }

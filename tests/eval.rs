@@ -84,7 +84,7 @@ fn synthetic_classes_are_retrieved_and_the_report_is_consistent() {
         // Stage diagnostics: six stages and the alignment, the last equal to the headline.
         assert_eq!(r.stages.len(), 7);
         assert_eq!(r.stages[6].retrieval, r.retrieval);
-        assert!(r.to_text().lines().nth(2).unwrap().starts_with("1.000 |"), "{}", r.to_text());
+        assert_eq!(r.to_text().lines().nth(2).unwrap().split('|').next().unwrap().trim(), "1.000", "{}", r.to_text());
         let json = serde_json::to_value(&r).unwrap();
         assert_eq!(json["config"]["preset"], preset);
     }
