@@ -291,7 +291,7 @@ pub fn check_batch(
 }
 
 /// A text table with `|` between columns, every column as wide as its widest cell (numbers right-aligned,
-/// text left-aligned), so that it reads as a table in a terminal and still splits on `|`.
+/// text left-aligned, column by column), so that it reads as a table in a terminal and still splits on `|`.
 pub fn pipe_table(header: &[&str], rows: &[Vec<String>]) -> String {
     let width = |s: &str| s.chars().count();
     let columns = header.len().max(rows.iter().map(Vec::len).max().unwrap_or(0));
@@ -305,12 +305,15 @@ pub fn pipe_table(header: &[&str], rows: &[Vec<String>]) -> String {
         }
     }
     let is_number = |s: &str| s.trim_end_matches('%').parse::<f64>().is_ok() || s == "-";
+    // A column of numbers is right-aligned, its header too.
+    let numeric: Vec<bool> =
+        (0..columns).map(|i| !rows.is_empty() && rows.iter().all(|r| r.get(i).is_none_or(|c| is_number(c)))).collect();
     let line = |cells: &mut dyn Iterator<Item = &str>| -> String {
         let padded: Vec<String> = cells
             .enumerate()
             .map(|(i, c)| {
                 let pad = " ".repeat(widths[i] - width(c));
-                if is_number(c) { format!("{pad}{c}") } else { format!("{c}{pad}") }
+                if numeric[i] { format!("{pad}{c}") } else { format!("{c}{pad}") }
             })
             .collect();
         padded.join(" | ").trim_end().to_string() + "\n"
