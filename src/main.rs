@@ -691,30 +691,18 @@ fn matrix_csv(names: &[String], m: &[Vec<f64>]) -> String {
     out
 }
 
-/// Names the recordings (`NAME=PATH` or unique defaults), segments them with a progress bar, shows each
-/// frame warning, and applies the batch policy ([`report::check_batch`]): refuse any recording with
-/// problems unless `keep_going`.
+/// [`report::segment_named`] with a progress bar and the warnings on stderr.
 fn segment_named(
     args: &[String],
     config: &Config,
     keep_going: bool,
 ) -> Result<(Vec<strainmatch::batch::SequenceRun>, Outcome)> {
-    let named = strainmatch::names::resolve(args)?;
-    let paths: Vec<PathBuf> = named.iter().map(|n| n.path.clone()).collect();
-    let names: Vec<String> = named.iter().map(|n| n.name.clone()).collect();
-    let bar = progress_bar(paths.len() as u64, "segment");
-    let mut results = strainmatch::batch::segment_each(&paths, config, &|done, _| bar.set_position(done as u64));
+    let bar = progress_bar(args.len() as u64, "segment");
+    let result = report::segment_named(args, config, keep_going, &|done, _| bar.set_position(done as u64), &mut |w| {
+        bar.suspend(|| eprintln!("{w}"))
+    });
     bar.finish_and_clear();
-    for (run, name) in results.iter_mut().zip(&names) {
-        if let Ok(run) = run {
-            run.name = name.clone();
-            for (origin, message) in report::frame_errors(run) {
-                let e = Event::FrameError { origin: origin.into(), message: message.into() };
-                eprintln!("{}", report::warning_for(&e).unwrap_or_default());
-            }
-        }
-    }
-    Ok(report::check_batch(&names, &paths, results, keep_going)?)
+    Ok(result?)
 }
 
 fn cmd_library_build(args: LibraryBuildArgs) -> Result<Outcome> {

@@ -225,6 +225,9 @@ pub enum BatchRefusal {
     /// With `--keep-going`, nothing was left to work on.
     #[error("none of the {0} sequences could be read")]
     NothingLeft(usize),
+    /// The sequences cannot be given unique names.
+    #[error(transparent)]
+    Names(#[from] crate::names::NameError),
 }
 
 /// The frame errors of a segmented sequence, as `(origin, message)`.
@@ -323,6 +326,33 @@ pub fn pipe_table(header: &[&str], rows: &[Vec<String>]) -> String {
         out += &line(&mut row.iter().map(String::as_str));
     }
     out
+}
+
+/// A batch command's first step: names the recordings (`NAME=PATH` or unique defaults, see
+/// [`crate::names`]), segments them (`progress(done, total)` after each), passes every frame warning to
+/// `warn`, and applies [`check_batch`]. The runs carry their reference names.
+pub fn segment_named(
+    args: &[String],
+    config: &crate::config::Config,
+    keep_going: bool,
+    progress: &(dyn Fn(usize, usize) + Sync),
+    warn: &mut dyn FnMut(String),
+) -> Result<(Vec<SequenceRun>, Outcome), BatchRefusal> {
+    let named = crate::names::resolve(args)?;
+    let paths: Vec<PathBuf> = named.iter().map(|n| n.path.clone()).collect();
+    let names: Vec<String> = named.into_iter().map(|n| n.name).collect();
+    let mut results = crate::batch::segment_each(&paths, config, progress);
+    for (run, name) in results.iter_mut().zip(&names) {
+        if let Ok(run) = run {
+            run.name = name.clone();
+            for e in &run.events {
+                if let (Event::FrameError { .. }, Some(w)) = (e, warning_for(e)) {
+                    warn(w);
+                }
+            }
+        }
+    }
+    check_batch(&names, &paths, results, keep_going)
 }
 
 #[cfg(test)]
