@@ -271,10 +271,12 @@ struct SynthSkinArgs {
     /// A mesh in the skeleton's rest pose to bind (OBJ or PLY); default: tubes around the bones.
     #[arg(long)]
     mesh: Option<PathBuf>,
-    /// Output directory (created; refused if it holds anything, unless --force).
+    /// Output directory (created). With obj, refused if it holds anything, unless --force; with pc2, the
+    /// cache joins any others there, and only its own NAME.pc2 and NAME.obj must be new (or --force).
     #[arg(short, long)]
     out: PathBuf,
-    /// Write into a non-empty output directory, removing the recordings already in it first.
+    /// Write into a non-empty output directory, removing the recordings already in it first (pc2: replace
+    /// NAME.pc2 and NAME.obj).
     #[arg(long)]
     force: bool,
     /// Keep every K-th BVH frame.
@@ -520,12 +522,16 @@ fn cmd_synth(cmd: SynthCommand) -> Result<()> {
                 None => None,
             };
             let seq = strainmatch::motion::skin::skin_sequence(&bvh, mesh, a.every)?;
-            prepare_out(&a.out, a.force)?;
             match a.format.as_str() {
-                "obj" => write_obj_frames(&a.out, &seq.faces, &seq.frames)?,
+                "obj" => {
+                    prepare_out(&a.out, a.force)?;
+                    write_obj_frames(&a.out, &seq.faces, &seq.frames)?
+                }
                 "pc2" => {
-                    fs::create_dir_all(&a.out)?;
+                    // A point cache is one recording among others: only its own two files must be new.
                     let name = strainmatch::batch::sequence_name(&a.bvh);
+                    let files = [format!("{name}.obj"), format!("{name}.pc2")];
+                    strainmatch::outdir::prepare_files(&a.out, &[&files[0], &files[1]], a.force)?;
                     let mut w = BufWriter::new(fs::File::create(a.out.join(format!("{name}.obj")))?);
                     strainmatch::io::write_obj(&mut w, &seq.frames[0], &seq.faces)?;
                     w.flush()?;

@@ -3,7 +3,8 @@
 //! frames written there would mix with the files already present and a reader would take the mixture for
 //! one sequence. With `--force` the recordings already there (frame files and point caches) are removed
 //! first, so the directory then holds one sequence; other files are left alone. A directory that is a
-//! symbolic link is refused either way.
+//! symbolic link is refused either way. A point cache (`synth skin --format pc2`) is a recording of its own
+//! among others, so [`prepare_files`] refuses only the files it would replace.
 //!
 //! It does not write frames (the CLI does, with [`crate::io`]).
 
@@ -25,6 +26,12 @@ pub enum OutDirError {
         count: usize,
         /// One of them.
         example: String,
+    },
+    /// A file to be written exists and `--force` was not given.
+    #[error("{path} already exists; give --force to replace it")]
+    Exists {
+        /// The file.
+        path: String,
     },
     /// The path is a symbolic link or not a directory.
     #[error("{path}: {reason}")]
@@ -50,19 +57,42 @@ fn is_recording(path: &Path) -> bool {
     }
 }
 
-/// Makes `dir` ready to receive a sequence; returns the recordings removed (with `force`).
-pub fn prepare(dir: &Path, force: bool) -> Result<Vec<PathBuf>, OutDirError> {
+/// Creates `dir` if it is missing; `Ok(true)` if it was created, an error if it is a symbolic link or not a
+/// directory.
+fn ensure_dir(dir: &Path) -> Result<bool, OutDirError> {
     match std::fs::symlink_metadata(dir) {
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
             std::fs::create_dir_all(dir).map_err(|e| unusable(dir, format!("cannot create it: {e}")))?;
-            return Ok(Vec::new());
+            Ok(true)
         }
-        Err(e) => return Err(unusable(dir, e)),
+        Err(e) => Err(unusable(dir, e)),
         Ok(m) if m.file_type().is_symlink() => {
-            return Err(unusable(dir, "is a symbolic link; give the directory it points to, or a new one"));
+            Err(unusable(dir, "is a symbolic link; give the directory it points to, or a new one"))
         }
-        Ok(m) if !m.is_dir() => return Err(unusable(dir, "exists and is not a directory")),
-        Ok(_) => {}
+        Ok(m) if !m.is_dir() => Err(unusable(dir, "exists and is not a directory")),
+        Ok(_) => Ok(false),
+    }
+}
+
+/// Makes `dir` ready to receive the files `names` (a recording among others, such as a point cache and its
+/// mesh): refuses any that exists unless `force`, which removes them. Returns the files removed.
+pub fn prepare_files(dir: &Path, names: &[&str], force: bool) -> Result<Vec<PathBuf>, OutDirError> {
+    ensure_dir(dir)?;
+    let existing: Vec<PathBuf> =
+        names.iter().map(|n| dir.join(n)).filter(|p| std::fs::symlink_metadata(p).is_ok()).collect();
+    if let (Some(first), false) = (existing.first(), force) {
+        return Err(OutDirError::Exists { path: first.display().to_string() });
+    }
+    for p in &existing {
+        std::fs::remove_file(p).map_err(|e| unusable(p, format!("cannot remove it: {e}")))?;
+    }
+    Ok(existing)
+}
+
+/// Makes `dir` ready to receive a sequence; returns the recordings removed (with `force`).
+pub fn prepare(dir: &Path, force: bool) -> Result<Vec<PathBuf>, OutDirError> {
+    if ensure_dir(dir)? {
+        return Ok(Vec::new());
     }
     let mut entries: Vec<PathBuf> = std::fs::read_dir(dir)
         .map_err(|e| unusable(dir, format!("cannot list it: {e}")))?
@@ -104,6 +134,18 @@ mod tests {
         let removed = prepare(&dir, true).unwrap();
         assert_eq!(removed, vec![dir.join("0000.obj")]);
         assert!(dir.join("notes.txt").exists(), "other files stay");
+    }
+
+    #[test]
+    fn a_point_cache_joins_others_but_replaces_none_unless_forced() {
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = tmp.path().join("walk");
+        assert!(prepare_files(&dir, &["a.pc2", "a.obj"], false).unwrap().is_empty());
+        std::fs::write(dir.join("a.pc2"), "x").unwrap();
+        assert!(prepare_files(&dir, &["b.pc2", "b.obj"], false).is_ok(), "another cache beside it");
+        let e = prepare_files(&dir, &["a.pc2", "a.obj"], false).unwrap_err();
+        assert!(matches!(e, OutDirError::Exists { .. }), "{e}");
+        assert_eq!(prepare_files(&dir, &["a.pc2", "a.obj"], true).unwrap(), vec![dir.join("a.pc2")]);
     }
 
     #[cfg(unix)]
