@@ -459,7 +459,15 @@ impl Outcome {
         assert!(!self.stderr.contains("panicked"), "{case}: {} panicked: {}", self.what, self.stderr);
         assert_ne!(self.status, Some(101), "{case}: {} exited 101: {}", self.what, self.stderr);
         assert!(self.status.is_some(), "{case}: {} was killed by a signal: {}", self.what, self.stderr);
-        if self.status != Some(0) {
+        if self.status == Some(strainmatch::report::EXIT_SKIPPED) {
+            // Finished with frames skipped: each was a warning (README, "Errors and exit codes").
+            assert!(
+                self.stderr.contains("warning"),
+                "{case}: {} exited 3 without a warning: {}",
+                self.what,
+                self.stderr
+            );
+        } else if self.status != Some(0) {
             assert!(
                 self.stderr.contains("error"),
                 "{case}: {} failed without a clear error: {}",
