@@ -100,9 +100,17 @@ fn name_parts(path: &Path) -> Vec<String> {
     }
     if !path.is_dir()
         && let Some(last) = parts.last_mut()
-        && let Some(stem) = Path::new(last.as_str()).file_stem()
     {
-        *last = stem.to_string_lossy().into_owned();
+        // `FILE.gltf#ANIMATION` names one animation of a file: keep the animation in the name.
+        let (file, animation) = match last.split_once('#') {
+            Some((f, a)) => (f.to_string(), Some(a.to_string())),
+            None => (last.clone(), None),
+        };
+        let stem = Path::new(&file).file_stem().map_or(file.clone(), |s| s.to_string_lossy().into_owned());
+        *last = match animation {
+            Some(a) => format!("{stem}#{a}"),
+            None => stem,
+        };
     }
     parts.reverse();
     if parts.is_empty() {
@@ -190,6 +198,7 @@ mod tests {
         assert_eq!(names(&["/data/walking-cat/OBJ"]).unwrap(), ["walking-cat/OBJ"]);
         assert_eq!(names(&["/data/horse-gallop"]).unwrap(), ["horse-gallop"]);
         assert_eq!(names(&["/data/walk/run_1.pc2"]).unwrap(), ["run_1"]);
+        assert_eq!(names(&["/d/Fox.gltf#Walk", "/d/Fox.gltf#Run"]).unwrap(), ["Fox#Walk", "Fox#Run"]);
     }
 
     #[test]
