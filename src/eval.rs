@@ -30,6 +30,7 @@ use crate::config::Config;
 use crate::graph::KeyFrameGraph;
 use crate::graph::ged::{Ged, distance_matrix};
 use crate::pipeline::reference_symbols;
+use crate::report::pipe_table;
 
 /// Why an evaluation failed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -54,6 +55,9 @@ pub enum EvalError {
     /// Segmenting or comparing the sequences failed.
     #[error(transparent)]
     Batch(#[from] BatchError),
+    /// Sequences with problems, without `keep_going`.
+    #[error(transparent)]
+    Refused(#[from] crate::report::BatchRefusal),
     /// The GED settings are invalid (stage diagnostics).
     #[error("stage diagnostics: {0}")]
     Ged(String),
@@ -327,6 +331,12 @@ pub struct EvalReport {
     pub stages: Vec<StageScore>,
     /// Timings.
     pub timings: Timings,
+    /// Frame warnings and the sequences skipped or truncated (`keep_going`), for stderr.
+    #[serde(skip)]
+    pub warnings: Vec<String>,
+    /// What was skipped, for the exit code.
+    #[serde(skip)]
+    pub outcome: crate::report::Outcome,
 }
 
 /// Scores restricted to the queries of some classes.
@@ -349,6 +359,9 @@ pub struct EvalOptions {
     pub stages: bool,
     /// Classes whose queries get a score of their own (e.g. the motion-capture classes).
     pub focus: Vec<String>,
+    /// Skip unreadable sequences and use those with rejected frames (see [`crate::report::check_batch`]);
+    /// without it, any such sequence refuses the evaluation.
+    pub keep_going: bool,
 }
 
 /// Pairwise Euclidean distances of per-sequence descriptors, negated into a similarity (higher = closer).
@@ -534,6 +547,29 @@ pub fn evaluate(
 ) -> Result<EvalReport, EvalError> {
     let start = Instant::now();
     let found = discover(root)?;
+    let paths: Vec<PathBuf> = found.iter().map(|s| s.path.clone()).collect();
+    // Keep strain and labels for the per-triangle stages; the events are the same either way.
+    let keep = if options.stages { Keep { strain: true, labels: true, st: false } } else { Keep::default() };
+    let done = AtomicUsize::new(0);
+    let results: Vec<Result<SequenceRun, BatchError>> = paths
+        .par_iter()
+        .map(|p| {
+            let run = batch::segment_sequence(p, config, keep, &mut |_, _| {});
+            progress(done.fetch_add(1, Ordering::Relaxed) + 1, paths.len());
+            run
+        })
+        .collect();
+    let mut warnings = Vec::new();
+    for run in results.iter().flatten() {
+        for (origin, message) in crate::report::frame_errors(run) {
+            let e = crate::events::Event::FrameError { origin: origin.into(), message: message.into() };
+            warnings.extend(crate::report::warning_for(&e));
+        }
+    }
+    let readable: Vec<bool> = results.iter().map(Result::is_ok).collect();
+    let names: Vec<String> = found.iter().map(|s| format!("{}/{}", s.class, batch::sequence_name(&s.path))).collect();
+    let (runs, outcome) = crate::report::check_batch(&names, &paths, results, options.keep_going)?;
+    let found: Vec<ClassedSequence> = found.into_iter().zip(&readable).filter(|(_, ok)| **ok).map(|(s, _)| s).collect();
     let class_names: Vec<String> = found.iter().map(|s| s.class.clone()).collect();
     {
         let mut sorted = class_names.clone();
@@ -543,22 +579,6 @@ pub fn evaluate(
             return Err(EvalError::NoQueries(root.display().to_string()));
         }
     }
-    let paths: Vec<PathBuf> = found.iter().map(|s| s.path.clone()).collect();
-    let runs = if options.stages {
-        // Keep strain and labels for the per-triangle stages; the events are the same either way.
-        let keep = Keep { strain: true, labels: true, st: false };
-        let done = AtomicUsize::new(0);
-        paths
-            .par_iter()
-            .map(|p| {
-                let run = batch::segment_sequence(p, config, keep, &mut |_, _| {});
-                progress(done.fetch_add(1, Ordering::Relaxed) + 1, paths.len());
-                run
-            })
-            .collect::<Result<Vec<_>, _>>()?
-    } else {
-        batch::segment_all(&paths, config, progress)?
-    };
     let mut timings = Timings { segment: start.elapsed().as_secs_f64(), ..Timings::default() };
     let names: Vec<String> = runs.iter().map(|r| r.name.clone()).collect();
     let need_paper = config.metric != "signature" || options.stages;
@@ -648,6 +668,8 @@ pub fn evaluate(
         confusion,
         stages,
         timings,
+        warnings,
+        outcome,
     })
 }
 
@@ -672,11 +694,15 @@ impl EvalReport {
             c.codebook.mode,
             c.labels.smoothing
         );
-        out += "NN accuracy | mAP | within | between | chance NN | seconds\n";
-        out += &format!(
-            "{:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.1}\n",
-            r.nn_accuracy, r.map, r.within, r.between, self.chance_nn_accuracy, self.timings.total
-        );
+        let headline = vec![
+            format!("{:.3}", r.nn_accuracy),
+            format!("{:.3}", r.map),
+            format!("{:.3}", r.within),
+            format!("{:.3}", r.between),
+            format!("{:.3}", self.chance_nn_accuracy),
+            format!("{:.1}", self.timings.total),
+        ];
+        out += &pipe_table(&["NN accuracy", "mAP", "within", "between", "chance NN", "seconds"], &[headline]);
         if let Some(f) = &self.focus {
             out += &format!(
                 "focus {}: {} queries, NN accuracy {:.3}, mAP {:.3}\n",
@@ -691,41 +717,73 @@ impl EvalReport {
             "timings (s): segment {:.1}, codebook {:.1}, align {:.1}, stages {:.1}, total {:.1}\n\n",
             t.segment, t.codebook, t.align, t.stages, t.total
         );
-        out += "class | sequences | queries | NN hits | mAP | within | between\n";
-        for p in &self.per_class {
-            out += &format!(
-                "{} | {} | {} | {} | {:.3} | {:.3} | {:.3}\n",
-                p.class, p.sequences, p.queries, p.nn_hits, p.map, p.within, p.between
-            );
-        }
+        let rows: Vec<Vec<String>> = self
+            .per_class
+            .iter()
+            .map(|p| {
+                vec![
+                    p.class.clone(),
+                    p.sequences.to_string(),
+                    p.queries.to_string(),
+                    p.nn_hits.to_string(),
+                    format!("{:.3}", p.map),
+                    format!("{:.3}", p.within),
+                    format!("{:.3}", p.between),
+                ]
+            })
+            .collect();
+        out += &pipe_table(&["class", "sequences", "queries", "NN hits", "mAP", "within", "between"], &rows);
         out += "\nconfusion of the nearest neighbour (rows: query class, columns: its nearest neighbour's class)\n";
-        out += &format!("class | {}\n", self.classes.join(" | "));
-        for (c, row) in self.confusion.iter().enumerate() {
-            let cells: Vec<String> = row.iter().map(|x| x.to_string()).collect();
-            out += &format!("{} | {}\n", self.classes[c], cells.join(" | "));
-        }
+        let mut header: Vec<&str> = vec!["class"];
+        header.extend(self.classes.iter().map(String::as_str));
+        let rows: Vec<Vec<String>> = self
+            .confusion
+            .iter()
+            .enumerate()
+            .map(|(c, row)| std::iter::once(self.classes[c].clone()).chain(row.iter().map(|x| x.to_string())).collect())
+            .collect();
+        out += &pipe_table(&header, &rows);
         if !self.stages.is_empty() {
-            out += "\nstage | NN accuracy | mAP | focus NN accuracy | focus mAP\n";
-            for s in &self.stages {
-                let (fa, fm) = s
-                    .focus
-                    .as_ref()
-                    .map_or(("-".into(), "-".into()), |f| (format!("{:.3}", f.nn_accuracy), format!("{:.3}", f.map)));
-                out +=
-                    &format!("{} | {:.3} | {:.3} | {fa} | {fm}\n", s.stage, s.retrieval.nn_accuracy, s.retrieval.map);
-            }
+            let rows: Vec<Vec<String>> = self
+                .stages
+                .iter()
+                .map(|s| {
+                    let (fa, fm) = s.focus.as_ref().map_or(("-".into(), "-".into()), |f| {
+                        (format!("{:.3}", f.nn_accuracy), format!("{:.3}", f.map))
+                    });
+                    vec![
+                        s.stage.clone(),
+                        format!("{:.3}", s.retrieval.nn_accuracy),
+                        format!("{:.3}", s.retrieval.map),
+                        fa,
+                        fm,
+                    ]
+                })
+                .collect();
+            out += "\n";
+            out += &pipe_table(&["stage", "NN accuracy", "mAP", "focus NN accuracy", "focus mAP"], &rows);
         }
-        out += "\nsequence | class | frames | key frames | mean nodes | nearest | AP\n";
-        for s in &self.sequences {
-            let nearest = s
-                .nearest
-                .map_or("-".to_string(), |j| format!("{} ({})", self.sequences[j].name, self.sequences[j].class));
-            let ap = s.average_precision.map_or("-".to_string(), |a| format!("{a:.3}"));
-            out += &format!(
-                "{} | {} | {} | {} | {:.1} | {} | {}\n",
-                s.name, s.class, s.frames, s.key_frames, s.mean_nodes, nearest, ap
-            );
-        }
+        let rows: Vec<Vec<String>> = self
+            .sequences
+            .iter()
+            .map(|s| {
+                let nearest = s
+                    .nearest
+                    .map_or("-".to_string(), |j| format!("{} ({})", self.sequences[j].name, self.sequences[j].class));
+                let ap = s.average_precision.map_or("-".to_string(), |a| format!("{a:.3}"));
+                vec![
+                    s.name.clone(),
+                    s.class.clone(),
+                    s.frames.to_string(),
+                    s.key_frames.to_string(),
+                    format!("{:.1}", s.mean_nodes),
+                    nearest,
+                    ap,
+                ]
+            })
+            .collect();
+        out += "\n";
+        out += &pipe_table(&["sequence", "class", "frames", "key frames", "mean nodes", "nearest", "AP"], &rows);
         out
     }
 

@@ -19,27 +19,37 @@ use strainmatch::checkpoint::Checkpoint;
 use strainmatch::codebook::Codebook;
 use strainmatch::config::Config;
 use strainmatch::events::{Envelope, Event, SCHEMA_VERSION};
+use strainmatch::live_view::{self, Console, LiveView};
 use strainmatch::mesh::Topology;
 use strainmatch::pipeline::{
     Ending, Input, Pipeline, PipelineState, PostStage, RunOptions, RunOutput, run_threaded_with,
 };
 use strainmatch::render;
+use strainmatch::report::{self, FrameTally, Outcome};
 use strainmatch::sources::replay::ReplaySource;
 use strainmatch::sources::watch::WatchSource;
 use strainmatch::sources::{FrameSource, SourceItem, SystemClock};
 use strainmatch::synth::{MotionKind, MotionParams, generate};
 
+/// Version and the commit it was built from (build.rs; "unknown commit" outside a git checkout).
+const VERSION: &str = env!("STRAINMATCH_VERSION");
+
 #[derive(Parser)]
 #[command(
     name = "strainmatch",
-    version,
+    version = VERSION,
+    after_long_help = report::EXIT_CODES_HELP,
     about = "Tell, live, which known motions an animated triangle mesh is performing."
 )]
 #[command(long_about = "Tell, live, which known motions an animated triangle mesh is performing.\n\n\
     Implements Luo, Cordier & Seo, \"Similarity of Deforming Meshes Based on Spatio-temporal Segmentation\" \
     (3DOR 2014) as a streaming processor: per-triangle strain, deformed/rigid labels, spatio-temporal \
     segments, key-frame graphs, a codebook of graph labels and Smith-Waterman matching.\n\n\
-    Logging: set RUST_LOG (e.g. RUST_LOG=strainmatch=debug).")]
+    Every command that writes a result takes -o/--out FILE for its main one (for segment, watch and replay: \
+    the events, which go to stdout without it); frame warnings and logs go to stderr.\n\n\
+    Logging: set RUST_LOG (e.g. RUST_LOG=strainmatch=debug). The method and its departures from the paper: \
+    docs/method.md in the source repository. Man page: `strainmatch man > strainmatch.1`; shell completions: \
+    `strainmatch completions bash` (or zsh, fish, elvish, powershell).")]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -48,7 +58,7 @@ struct Cli {
 /// Options every command takes.
 #[derive(Args, Clone, Default)]
 struct ConfigArgs {
-    /// TOML configuration file (every key is documented in config/default.toml).
+    /// TOML configuration file (`strainmatch config` prints every key with its default and what it does).
     #[arg(long, value_name = "FILE", global = true)]
     config: Option<PathBuf>,
     /// Override one key, e.g. --set segments.max_lag=unlimited (repeatable).
@@ -97,12 +107,19 @@ enum Command {
     Synth(SynthCommand),
     /// Retrieval quality over ROOT/CLASS/SEQUENCE: NN accuracy, mAP, within/between-class similarity.
     Eval(eval_cmd::EvalArgs),
+    /// Print a shell completion script (bash, zsh, fish, elvish, powershell) to stdout.
+    Completions {
+        /// The shell.
+        shell: clap_complete::Shell,
+    },
+    /// Print the man page (roff) to stdout: `strainmatch man > strainmatch.1`.
+    Man,
 }
 
 #[derive(Args)]
 struct DemoArgs {
     /// Output folder for the events, the library, the heat map and the space-time picture.
-    #[arg(long, default_value = "strainmatch-demo")]
+    #[arg(short, long, default_value = "strainmatch-demo")]
     out: PathBuf,
     /// No live view on the terminal.
     #[arg(long, short)]
@@ -121,13 +138,19 @@ enum LibraryCommand {
 
 #[derive(Args)]
 struct LibraryBuildArgs {
-    /// Reference recordings (directories of frames, .pc2 files, or glTF animations FILE.gltf#ANIMATION);
-    /// names come from the folder or file names.
-    #[arg(required = true)]
-    seqs: Vec<PathBuf>,
+    /// Reference recordings (directories of frames, .pc2 files, or glTF animations FILE.gltf#ANIMATION),
+    /// each PATH or NAME=PATH. A default name
+    /// is the folder or file name, with its parent folders when that name is generic (OBJ, frames, ...) or
+    /// given twice; two references with one name are an error.
+    #[arg(required = true, value_name = "[NAME=]SEQ")]
+    seqs: Vec<String>,
     /// Where to write the library (JSON).
     #[arg(short, long)]
     out: PathBuf,
+    /// Skip recordings that cannot be read and use those with rejected frames without them (they are
+    /// listed, and the exit code is 3); without it, any such recording stops the command.
+    #[arg(long)]
+    keep_going: bool,
     #[command(flatten)]
     config: ConfigArgs,
 }
@@ -136,16 +159,23 @@ struct LibraryBuildArgs {
 struct LibraryShowArgs {
     /// A library written by `library build`.
     library: PathBuf,
+    #[command(flatten)]
+    config: ConfigArgs,
 }
 
 #[derive(Args)]
 struct SimilarityArgs {
-    /// Recordings to compare.
-    #[arg(required = true)]
-    seqs: Vec<PathBuf>,
-    /// `library` (one codebook over all) or `pairwise` (one per pair); overrides codebook.mode.
-    #[arg(long)]
+    /// Recordings to compare, each PATH or NAME=PATH (names as in `library build`).
+    #[arg(required = true, value_name = "[NAME=]SEQ")]
+    seqs: Vec<String>,
+    /// `library` (one codebook over all) or `pairwise` (one per pair); overrides codebook.mode
+    /// [default: codebook.mode, which is library].
+    #[arg(long, value_parser = ["library", "pairwise"])]
     mode: Option<String>,
+    /// Skip recordings that cannot be read and use those with rejected frames without them (listed; exit
+    /// code 3).
+    #[arg(long)]
+    keep_going: bool,
     /// Write the matrix as CSV (stdout gets a table otherwise).
     #[arg(short, long, value_name = "matrix.csv")]
     out: Option<PathBuf>,
@@ -166,8 +196,11 @@ struct LiveCommon {
     #[arg(long, short)]
     library: Option<PathBuf>,
     /// Write events here instead of stdout (with --state, needed for an exact continuation of the log).
-    #[arg(long, value_name = "FILE")]
+    #[arg(long, short = 'o', visible_alias = "out", value_name = "FILE")]
     events: Option<PathBuf>,
+    /// No live view (on by default when stdout or stderr is a terminal). Frame warnings are still shown.
+    #[arg(long, short)]
+    quiet: bool,
     /// Save the whole pipeline state here every checkpoint.every frames and at shutdown; if the file
     /// exists, resume after the last input it holds and continue the event log exactly.
     #[arg(long, value_name = "FILE")]
@@ -208,7 +241,7 @@ struct SegmentArgs {
     /// .gltf/.glb animation (FILE.gltf#ANIMATION or --animation; sampled at input.fps).
     seq: PathBuf,
     /// Write events here instead of stdout.
-    #[arg(long, value_name = "FILE")]
+    #[arg(long, short = 'o', visible_alias = "out", value_name = "FILE")]
     events: Option<PathBuf>,
     /// Excess strain, frames × triangles, f64 NPY.
     #[arg(long, value_name = "F.npy")]
@@ -223,7 +256,7 @@ struct SegmentArgs {
     #[arg(long, value_name = "F.npy")]
     dump_st: Option<PathBuf>,
     /// The space-time picture (time → right, triangles ↓; red deformed, blue rigid, pink segmented,
-    /// grey noise, yellow segment rectangles).
+    /// grey noise, yellow segment rectangles), with a title, frame and time ticks and a legend.
     #[arg(long, value_name = "F.png")]
     image: Option<PathBuf>,
     /// Write each key-frame graph as Graphviz DOT into this directory.
@@ -267,9 +300,14 @@ struct SynthSkinArgs {
     /// built-in table of common names.
     #[arg(long, value_name = "FILE")]
     map: Option<PathBuf>,
-    /// Output directory.
+    /// Output directory (created). With obj, refused if it holds anything, unless --force; with pc2, the
+    /// cache joins any others there, and only its own NAME.pc2 and NAME.obj must be new (or --force).
     #[arg(short, long)]
     out: PathBuf,
+    /// Write into a non-empty output directory, removing the recordings already in it first (pc2: replace
+    /// NAME.pc2 and NAME.obj).
+    #[arg(long)]
+    force: bool,
     /// Keep every K-th BVH frame.
     #[arg(long, default_value_t = 1)]
     every: usize,
@@ -285,9 +323,12 @@ struct SynthInterpolateArgs {
     /// Key poses in order (OBJ or PLY, same connectivity).
     #[arg(required = true)]
     poses: Vec<PathBuf>,
-    /// Output directory.
+    /// Output directory (created; refused if it holds anything, unless --force).
     #[arg(short, long)]
     out: PathBuf,
+    /// Write into a non-empty output directory, removing the recordings already in it first.
+    #[arg(long)]
+    force: bool,
     /// Frames from one key pose to the next.
     #[arg(long, default_value_t = 10)]
     frames_per_pose: usize,
@@ -296,14 +337,20 @@ struct SynthInterpolateArgs {
 }
 
 #[derive(Args)]
+#[command(allow_negative_numbers = true)]
 struct SynthMotionArgs {
     /// bend-middle (the paper's cylinder bending in the middle), bend-two (upper part, then lower part),
-    /// rigid (rotation + translation only), twist (a square bar twisting).
-    #[arg(value_parser = parse_motion)]
+    /// bend-both (two places at once, like a hip and a knee), rigid (rotation + translation only), twist (a
+    /// square bar twisting).
+    #[arg(value_parser = MotionKind::from_name)]
     kind: MotionKind,
-    /// Output directory (created); frames are written as 0000.obj, 0001.obj, ...
+    /// Output directory (created; refused if it holds anything, unless --force); frames are written as
+    /// 0000.obj, 0001.obj, ...
     #[arg(short, long)]
     out: PathBuf,
+    /// Write into a non-empty output directory, removing the recordings already in it first.
+    #[arg(long)]
+    force: bool,
     /// Vertices around the tube.
     #[arg(long, default_value_t = MotionParams::default().around)]
     around: usize,
@@ -319,8 +366,8 @@ struct SynthMotionArgs {
     /// Start phase, a fraction of a cycle.
     #[arg(long, default_value_t = MotionParams::default().phase)]
     phase: f64,
-    /// Vertex noise, a fraction of the bounding-box diagonal.
-    #[arg(long, default_value_t = MotionParams::default().noise)]
+    /// Vertex noise, a fraction of the bounding-box diagonal (at least 0).
+    #[arg(long, default_value_t = MotionParams::default().noise, value_parser = non_negative)]
     noise: f64,
     /// Noise seed.
     #[arg(long, default_value_t = MotionParams::default().seed)]
@@ -332,11 +379,12 @@ struct SynthMotionArgs {
     config: ConfigArgs,
 }
 
-fn parse_motion(s: &str) -> Result<MotionKind, String> {
-    MotionKind::ALL.into_iter().find(|k| k.name() == s).ok_or_else(|| {
-        let names: Vec<&str> = MotionKind::ALL.iter().map(|k| k.name()).collect();
-        format!("unknown motion {s:?}; one of {}", names.join(", "))
-    })
+fn non_negative(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v >= 0.0 && v.is_finite() => Ok(v),
+        Ok(v) => Err(format!("{v} is negative or not finite; give a number of at least 0")),
+        Err(e) => Err(format!("{s:?} is not a number ({e})")),
+    }
 }
 
 /// Writes events as JSON Lines with sequence numbers, counting the bytes written (for checkpoints).
@@ -402,7 +450,7 @@ fn progress_bar(total: u64, what: &str) -> ProgressBar {
     bar
 }
 
-fn cmd_segment(args: SegmentArgs) -> Result<()> {
+fn cmd_segment(args: SegmentArgs) -> Result<Outcome> {
     let config = args.config.load()?;
     let keep = Keep {
         strain: args.dump_strain.is_some(),
@@ -421,7 +469,11 @@ fn cmd_segment(args: SegmentArgs) -> Result<()> {
     bar.finish_and_clear();
     let mut writer = EventWriter::open(args.events.as_deref())?;
     let key_frames = run.key_frames().len();
+    let mut tally = FrameTally::new(config.input.on_error);
     for e in run.events.iter().cloned() {
+        if let Some(warning) = tally.observe(&e) {
+            eprintln!("{warning}");
+        }
         writer.write(e)?;
     }
     writer.flush()?;
@@ -445,8 +497,9 @@ fn cmd_segment(args: SegmentArgs) -> Result<()> {
             .with_context(|| format!("writing {}", p.display()))?;
     }
     if let Some(p) = &args.image {
-        let img = render::space_time_image(&run.labels, &run.st, &run.segment_boxes(), 1200);
-        img.write_png(p).with_context(|| format!("writing {}", p.display()))?;
+        let name = strainmatch::names::resolve_paths(std::slice::from_ref(&args.seq))?.remove(0).name;
+        let title = format!("{name}: {rows} frames x {n} triangles, {key_frames} key frames");
+        run.figure(&title).write_png(p).with_context(|| format!("writing {}", p.display()))?;
     }
     if let Some(dir) = &args.ply_dir {
         write_coloured_plys(&args.seq, dir, &config, &run)?;
@@ -462,7 +515,7 @@ fn cmd_segment(args: SegmentArgs) -> Result<()> {
         }
     }
     tracing::info!(sequence = %run.name, frames = rows, triangles = n, key_frames, "segmented");
-    Ok(())
+    Ok(tally.outcome())
 }
 
 fn cmd_synth(cmd: SynthCommand) -> Result<()> {
@@ -483,6 +536,7 @@ fn cmd_synth(cmd: SynthCommand) -> Result<()> {
             if params.frames == 0 {
                 bail!("--frames must be at least 1");
             }
+            prepare_out(&a.out, a.force)?;
             let seq = generate(a.kind, &params);
             write_obj_frames(&a.out, &seq.faces, &seq.frames)?;
             eprintln!(
@@ -510,10 +564,15 @@ fn cmd_synth(cmd: SynthCommand) -> Result<()> {
                 _ => strainmatch::motion::skin::skin_sequence(&bvh, mesh, a.every)?,
             };
             match a.format.as_str() {
-                "obj" => write_obj_frames(&a.out, &seq.faces, &seq.frames)?,
+                "obj" => {
+                    prepare_out(&a.out, a.force)?;
+                    write_obj_frames(&a.out, &seq.faces, &seq.frames)?
+                }
                 "pc2" => {
-                    fs::create_dir_all(&a.out)?;
+                    // A point cache is one recording among others: only its own two files must be new.
                     let name = strainmatch::batch::sequence_name(&a.bvh);
+                    let files = [format!("{name}.obj"), format!("{name}.pc2")];
+                    strainmatch::outdir::prepare_files(&a.out, &[&files[0], &files[1]], a.force)?;
                     let mut w = BufWriter::new(fs::File::create(a.out.join(format!("{name}.obj")))?);
                     strainmatch::io::write_obj(&mut w, &seq.frames[0], &seq.faces)?;
                     w.flush()?;
@@ -549,11 +608,21 @@ fn cmd_synth(cmd: SynthCommand) -> Result<()> {
                 poses.push(m.positions);
             }
             let frames = strainmatch::motion::interpolate::interpolate_poses(&poses, a.frames_per_pose)?;
+            prepare_out(&a.out, a.force)?;
             write_obj_frames(&a.out, faces.as_deref().unwrap_or_default(), &frames)?;
             eprintln!("wrote {} frames to {}", frames.len(), a.out.display());
             Ok(())
         }
     }
+}
+
+/// Creates `dir` or checks that it may be written ([`strainmatch::outdir`]); says what --force removed.
+fn prepare_out(dir: &Path, force: bool) -> Result<()> {
+    let removed = strainmatch::outdir::prepare(dir, force)?;
+    if !removed.is_empty() {
+        eprintln!("--force: removed {} recording file(s) from {}", removed.len(), dir.display());
+    }
+    Ok(())
 }
 
 /// Writes every processed frame of `seq` as `DIR/frame_NNNNN.ply`, faces coloured by their label and ST.
@@ -657,78 +726,35 @@ fn write_obj_frames(dir: &Path, faces: &[[u32; 3]], frames: &[Vec<strainmatch::m
     Ok(())
 }
 
-/// Shows, on the terminal, which reference matches now and when that changes.
-#[derive(Default)]
-struct LiveView {
-    current: Option<String>,
-    enabled: bool,
-}
-
-impl LiveView {
-    fn new(enabled: bool) -> Self {
-        Self { current: None, enabled }
-    }
-
-    fn show(&mut self, event: &Event) {
-        if !self.enabled {
-            return;
-        }
-        match event {
-            Event::Match { frame, time, best, .. } => {
-                let Some(top) = best.first() else { return };
-                let others: Vec<String> =
-                    best.iter().skip(1).map(|b| format!("{} {:.0}%", b.reference, 100.0 * b.rho)).collect();
-                // A change of class (the name up to its first '/') is what a person watches for.
-                let class = |n: &str| n.split('/').next().unwrap_or(n).to_string();
-                let changed = self.current.as_deref().map(class) != Some(class(&top.reference));
-                let marker = if changed { "▶" } else { " " };
-                eprintln!(
-                    "{marker} t={time:7.2}s frame {frame:>6}  {:<28} ρ {:>5.1}%  δ {:>7.3}   {}",
-                    top.reference,
-                    100.0 * top.rho,
-                    top.delta,
-                    others.join(", ")
-                );
-                if changed {
-                    if let Some(old) = &self.current {
-                        eprintln!("  (switched from {old})");
-                    }
-                    self.current = Some(top.reference.clone());
-                }
-            }
-            Event::FrameError { origin, message } => eprintln!("! {origin}: {message}"),
-            Event::Gap { after_number, missing } => {
-                eprintln!("! gap after frame file {after_number}: {} missing", missing.len())
-            }
-            Event::Summary { frames, key_frames, errors, .. } => {
-                eprintln!("done: {frames} frames, {key_frames} key frames, {errors} errors")
-            }
-            _ => {}
-        }
-    }
-}
-
 fn stderr_is_terminal() -> bool {
     use std::io::IsTerminal;
     std::io::stderr().is_terminal()
 }
 
-fn cmd_demo(args: DemoArgs) -> Result<()> {
+fn stdout_is_terminal() -> bool {
+    use std::io::IsTerminal;
+    std::io::stdout().is_terminal()
+}
+
+fn cmd_demo(args: DemoArgs) -> Result<Outcome> {
     let mut sets: Vec<String> = strainmatch::demo::DEMO_OVERRIDES.iter().map(|s| s.to_string()).collect();
     sets.extend(args.config.sets());
     let config = Config::load(args.config.config.as_deref(), &sets)?;
     let out = &args.out;
     fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    let mut view = LiveView::new(!args.quiet);
+    // The demo's view is its output: on stdout, every match shown, no status line (the stream is fast).
+    let view = (!args.quiet).then(|| (LiveView::new(true), live_view::ViewTarget::Stdout));
+    let mut console = Console::new(view, false, FrameTally::new(config.input.on_error));
     if !args.quiet {
-        eprintln!(
+        println!(
             "strainmatch demo: a library of 3 motions × 4 variants (bend in the middle, bend at two places, twist"
         );
-        eprintln!(
+        println!(
             "at the end), then a live stream: bend-middle for 2 cycles, then twist. Best reference per key frame:"
         );
     }
-    let result = strainmatch::demo::run_demo(&config, &mut |e| view.show(e))?;
+    let result = strainmatch::demo::run_demo(&config, &mut |e| console.event(e))?;
+    let outcome = console.finish();
     let mut writer = EventWriter::open(Some(&out.join("events.jsonl")))?;
     for e in &result.live_events {
         writer.write(e.clone())?;
@@ -739,10 +765,9 @@ fn cmd_demo(args: DemoArgs) -> Result<()> {
     render::heat_map(&r.names, &r.rho, None).write_png(&out.join("similarity.png"))?;
     fs::write(out.join("similarity.csv"), matrix_csv(&r.names, &r.rho))?;
     let live = &result.live_run;
-    render::space_time_image(&live.labels, &live.st, &live.segment_boxes(), 1200)
-        .write_png(&out.join("space_time.png"))?;
+    live.figure("demo live stream: bend-middle, then twist").write_png(&out.join("space_time.png"))?;
     let latency = result.switch_latency();
-    eprintln!(
+    println!(
         "\nthe motion changed at frame {}; the live view switched to {} {}.",
         result.change_frame,
         result.live_classes.1,
@@ -751,11 +776,11 @@ fn cmd_demo(args: DemoArgs) -> Result<()> {
             _ => "not at all".into(),
         }
     );
-    eprintln!(
+    println!(
         "wrote events.jsonl, library.json, similarity.png, similarity.csv and space_time.png to {}",
         out.display()
     );
-    Ok(())
+    Ok(outcome)
 }
 
 fn matrix_csv(names: &[String], m: &[Vec<f64>]) -> String {
@@ -776,16 +801,23 @@ fn matrix_csv(names: &[String], m: &[Vec<f64>]) -> String {
     out
 }
 
-fn segment_with_progress(seqs: &[PathBuf], config: &Config) -> Result<Vec<strainmatch::batch::SequenceRun>> {
-    let bar = progress_bar(seqs.len() as u64, "segment");
-    let runs = strainmatch::batch::segment_all(seqs, config, &|done, _| bar.set_position(done as u64))?;
+/// [`report::segment_named`] with a progress bar and the warnings on stderr.
+fn segment_named(
+    args: &[String],
+    config: &Config,
+    keep_going: bool,
+) -> Result<(Vec<strainmatch::batch::SequenceRun>, Outcome)> {
+    let bar = progress_bar(args.len() as u64, "segment");
+    let result = report::segment_named(args, config, keep_going, &|done, _| bar.set_position(done as u64), &mut |w| {
+        bar.suspend(|| eprintln!("{w}"))
+    });
     bar.finish_and_clear();
-    Ok(runs)
+    Ok(result?)
 }
 
-fn cmd_library_build(args: LibraryBuildArgs) -> Result<()> {
+fn cmd_library_build(args: LibraryBuildArgs) -> Result<Outcome> {
     let config = args.config.load()?;
-    let runs = segment_with_progress(&args.seqs, &config)?;
+    let (runs, outcome) = segment_named(&args.seqs, &config, args.keep_going)?;
     let bar = progress_bar(0, "embed");
     let progress = |done: usize, total: usize| {
         bar.set_length(total as u64);
@@ -804,10 +836,11 @@ fn cmd_library_build(args: LibraryBuildArgs) -> Result<()> {
         codebook.k(),
         codebook.pca.components()
     );
-    Ok(())
+    Ok(outcome)
 }
 
 fn cmd_library_show(args: LibraryShowArgs) -> Result<()> {
+    args.config.load()?;
     let cb = strainmatch::codebook::Codebook::load(&args.library)?;
     let mut out = std::io::stdout().lock();
     writeln!(out, "library {}", args.library.display())?;
@@ -839,13 +872,13 @@ fn cmd_library_show(args: LibraryShowArgs) -> Result<()> {
     Ok(())
 }
 
-fn cmd_similarity(args: SimilarityArgs) -> Result<()> {
+fn cmd_similarity(args: SimilarityArgs) -> Result<Outcome> {
     let mut sets = args.config.sets();
     if let Some(m) = &args.mode {
         sets.push(format!("codebook.mode={m}"));
     }
     let config = Config::load(args.config.config.as_deref(), &sets)?;
-    let runs = segment_with_progress(&args.seqs, &config)?;
+    let (runs, outcome) = segment_named(&args.seqs, &config, args.keep_going)?;
     let report = strainmatch::batch::similarity(&runs, &config)?;
     match &args.out {
         Some(p) => {
@@ -876,7 +909,7 @@ fn cmd_similarity(args: SimilarityArgs) -> Result<()> {
     if let Some(p) = &args.explain {
         fs::write(p, serde_json::to_string_pretty(&report)?).with_context(|| format!("writing {}", p.display()))?;
     }
-    Ok(())
+    Ok(outcome)
 }
 
 /// Shutdown flag set by SIGINT and SIGTERM: sources stop, the pipeline drains, the run ends cleanly.
@@ -957,8 +990,13 @@ fn run_live(
     start: LiveStart,
     shutdown: Arc<AtomicBool>,
     stop_reading_on_shutdown: bool,
-) -> Result<()> {
+) -> Result<Outcome> {
     let LiveStart { codebook, fingerprint, pipeline, mut writer, consumed, .. } = start;
+    let target = live_view::view_target(args.quiet, args.events.is_none(), stdout_is_terminal(), stderr_is_terminal());
+    let view_on = target.is_some();
+    let mut console =
+        Console::new(target.map(|t| (LiveView::new(false), t)), true, FrameTally::new(config.input.on_error));
+    let frames_wanted = config.events.frames;
     let mut early = Vec::new();
     let (pipeline, first) = match pipeline {
         Some(mut p) => {
@@ -980,7 +1018,7 @@ fn run_live(
                                 eprintln!("strainmatch: {message}");
                             }
                         }
-                        return Ok(());
+                        return Ok(Outcome::clean());
                     }
                     None => bail!("the stream ended before its first readable frame"),
                 }
@@ -990,7 +1028,11 @@ fn run_live(
             })?;
             let topology = Topology::from_shared(first.positions.len(), faces)
                 .map_err(|e| anyhow::anyhow!("{}: {e}", first.origin))?;
-            let mut pipeline = Pipeline::new(&topology, config)?;
+            // The live view's status line counts frames: it needs the frame events, which are then left out
+            // of the log unless events.frames asks for them.
+            let mut with_frames = config.clone();
+            with_frames.events.frames |= view_on;
+            let mut pipeline = Pipeline::new(&topology, &with_frames)?;
             if let Some(cb) = &codebook {
                 pipeline.set_post(PostStage::with_codebook(cb.clone(), config)?);
                 if config.metric != "paper" {
@@ -1000,7 +1042,6 @@ fn run_live(
             (pipeline, Some(first))
         }
     };
-    let mut view = LiveView::new(args.events.is_some() && stderr_is_terminal());
     let flag = shutdown.clone();
     let rest = std::iter::from_fn(move || {
         // A watch source drains what is complete and ends by itself on shutdown; a replay stops reading.
@@ -1037,9 +1078,11 @@ fn run_live(
     run_threaded_with(pipeline, inputs, options, &ending, |out| -> Result<()> {
         match out {
             RunOutput::Event(e) => {
-                view.show(&e);
-                writer.write(e)?;
-                writer.flush()?;
+                console.event(&e);
+                if frames_wanted || !matches!(e, Event::Frame { .. }) {
+                    writer.write(e)?;
+                    writer.flush()?;
+                }
             }
             RunOutput::Checkpoint(state) => save(Some(*state), &mut writer)?,
             // A finished stream is marked so, so that a restart does not run it twice.
@@ -1049,7 +1092,7 @@ fn run_live(
         Ok(())
     })?;
     writer.flush()?;
-    Ok(())
+    Ok(console.finish())
 }
 
 /// Live commands cannot take the whole-sequence σ: say so before watching or reading anything.
@@ -1060,21 +1103,21 @@ fn check_live_config(config: &Config) -> Result<()> {
     Ok(())
 }
 
-fn cmd_watch(args: LiveArgs) -> Result<()> {
+fn cmd_watch(args: LiveArgs) -> Result<Outcome> {
     let config = args.config.load()?;
     check_live_config(&config)?;
     let shutdown = shutdown_flag()?;
-    let Some(start) = live_start(&args.live)? else { return Ok(()) };
+    let Some(start) = live_start(&args.live)? else { return Ok(Outcome::clean()) };
     let source = WatchSource::start(&args.dir, &config.input, &config.watch, shutdown.clone(), start.resume_after)?;
     eprintln!("watching {} (SIGINT or SIGTERM to stop)", args.dir.display());
     run_live(Box::new(source), &args.live, &config, start, shutdown, false)
 }
 
-fn cmd_replay(args: ReplayArgs) -> Result<()> {
+fn cmd_replay(args: ReplayArgs) -> Result<Outcome> {
     let config = args.config.load()?;
     check_live_config(&config)?;
     let shutdown = shutdown_flag()?;
-    let Some(start) = live_start(&args.live)? else { return Ok(()) };
+    let Some(start) = live_start(&args.live)? else { return Ok(Outcome::clean()) };
     let mut source = ReplaySource::open(&args.seq, &config.input, start.resume_after)?;
     if args.realtime {
         source = source.with_pacing(Box::new(SystemClock::new()));
@@ -1093,24 +1136,46 @@ fn main() {
                 .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
         )
         .with_writer(std::io::stderr)
+        .with_ansi(stderr_is_terminal())
         .init();
     let cli = Cli::parse();
+    let clean = |r: Result<()>| r.map(|()| Outcome::clean());
     let result = match cli.command {
         Command::Demo(a) => cmd_demo(a),
         Command::Segment(a) => cmd_segment(a),
         Command::Library(LibraryCommand::Build(a)) => cmd_library_build(a),
-        Command::Library(LibraryCommand::Show(a)) => cmd_library_show(a),
+        Command::Library(LibraryCommand::Show(a)) => clean(cmd_library_show(a)),
         Command::Similarity(a) => cmd_similarity(a),
         Command::Watch(a) => cmd_watch(a),
         Command::Replay(a) => cmd_replay(a),
-        Command::Synth(c) => cmd_synth(c),
+        Command::Synth(c) => clean(cmd_synth(c)),
         Command::Eval(a) => eval_cmd::run(a),
+        Command::Completions { shell } => clean(print_completions(shell)),
+        Command::Man => clean(print_man_page()),
     };
-    if let Err(e) = result {
-        if is_broken_pipe(&e) {
-            std::process::exit(0);
+    match result {
+        Ok(outcome) => {
+            for line in outcome.closing_lines() {
+                eprintln!("{line}");
+            }
+            std::process::exit(outcome.exit_code());
         }
-        eprintln!("error: {e:#}");
-        std::process::exit(1);
+        Err(e) if is_broken_pipe(&e) => std::process::exit(report::EXIT_OK),
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            std::process::exit(report::EXIT_FAILED);
+        }
     }
+}
+
+fn print_completions(shell: clap_complete::Shell) -> Result<()> {
+    use clap::CommandFactory;
+    clap_complete::generate(shell, &mut Cli::command(), "strainmatch", &mut std::io::stdout().lock());
+    Ok(())
+}
+
+fn print_man_page() -> Result<()> {
+    use clap::CommandFactory;
+    clap_mangen::Man::new(Cli::command()).render(&mut std::io::stdout().lock())?;
+    Ok(())
 }

@@ -61,7 +61,7 @@ fn empty_roots_and_roots_without_queries_are_clear_errors() {
 fn synthetic_classes_are_retrieved_and_the_report_is_consistent() {
     let tmp = tempfile::tempdir().unwrap();
     tree(tmp.path());
-    let options = EvalOptions { stages: true, focus: vec!["bend".into()] };
+    let options = EvalOptions { stages: true, focus: vec!["bend".into()], ..Default::default() };
     for preset in ["strainmatch", "paper"] {
         let config = Config::load(None, &[format!("preset={preset}")]).unwrap();
         let r = evaluate(tmp.path(), &config, &options, &|_, _| {}).unwrap();
@@ -86,7 +86,7 @@ fn synthetic_classes_are_retrieved_and_the_report_is_consistent() {
         let stages = if config.metric == "paper" { 7 } else { 8 };
         assert_eq!(r.stages.len(), stages);
         assert_eq!(r.stages[stages - 1].retrieval, r.retrieval);
-        assert!(r.to_text().lines().nth(2).unwrap().starts_with("1.000 |"), "{}", r.to_text());
+        assert_eq!(r.to_text().lines().nth(2).unwrap().split('|').next().unwrap().trim(), "1.000", "{}", r.to_text());
         let json = serde_json::to_value(&r).unwrap();
         assert_eq!(json["config"]["preset"], preset);
     }
