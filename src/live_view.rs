@@ -252,6 +252,7 @@ mod tests {
                     reference_frames: Some([0, 5]),
                 })
                 .collect(),
+            metric: None,
         }
     }
 
@@ -287,6 +288,7 @@ mod tests {
                 deformed: 0,
                 degenerate: 0,
                 capped: 0,
+                signature: None,
             });
         }
         v.push(&Event::SegmentStarted { segment: 1, first: 0, frame: 1 });

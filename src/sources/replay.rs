@@ -53,11 +53,12 @@ impl ReplaySource {
     /// stem beside it (else use [`ReplaySource::open_pc2`]), or a glTF file (`FILE.gltf#ANIMATION`, or the
     /// animation `input.animation` names, or the file's only one). `resume_after = Some(i)` skips positions `<= i`.
     pub fn open(path: &Path, input: &InputSettings, resume_after: Option<u64>) -> Result<Self, ReadError> {
-        if std::fs::metadata(path).is_err() {
+        // `FILE.gltf#ANIMATION` names a file that exists without its `#ANIMATION` part.
+        if std::fs::metadata(crate::gltf::split_animation(path).0).is_err() {
             return Err(ReadError::Content {
                 origin: path.display().to_string(),
-                reason: "no such file or directory (a recording is a directory of frame files or a .pc2 point \
-                         cache)"
+                reason: "no such file or directory (a recording is a directory of frame files, a .pc2 point \
+                         cache or a .gltf/.glb file)"
                     .into(),
             });
         }
