@@ -742,15 +742,16 @@ fn cmd_demo(args: DemoArgs) -> Result<Outcome> {
     let config = Config::load(args.config.config.as_deref(), &sets)?;
     let out = &args.out;
     fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    // The demo's view is its output: on stdout, every match shown, no status line (the stream is fast).
-    let view = (!args.quiet).then(|| (LiveView::new(true), live_view::ViewTarget::Stdout));
+    // The demo's view is its output: on stdout, no status line (the stream is fast). Matches come every
+    // frame with the signature metric, so it shows a line per change of the best reference, as `watch` does.
+    let view = (!args.quiet).then(|| (LiveView::new(false), live_view::ViewTarget::Stdout));
     let mut console = Console::new(view, false, FrameTally::new(config.input.on_error));
     if !args.quiet {
         println!(
             "strainmatch demo: a library of 3 motions × 4 variants (bend in the middle, bend at two places, twist"
         );
         println!(
-            "at the end), then a live stream: bend-middle for 2 cycles, then twist. Best reference per key frame:"
+            "at the end), then a live stream: bend-middle for 2 cycles, then twist. Best reference when it changes:"
         );
     }
     let result = strainmatch::demo::run_demo(&config, &mut |e| console.event(e))?;
