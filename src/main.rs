@@ -114,6 +114,16 @@ enum Command {
     },
     /// Print the man page (roff) to stdout: `strainmatch man > strainmatch.1`.
     Man,
+    /// Print the configuration. Without --config or --set: every key with its default and what it does
+    /// (the documented defaults file). With them: the effective configuration (defaults, preset, file,
+    /// --set) as TOML, ready for --config.
+    Config(ConfigCmdArgs),
+}
+
+#[derive(Args)]
+struct ConfigCmdArgs {
+    #[command(flatten)]
+    config: ConfigArgs,
 }
 
 #[derive(Args)]
@@ -1153,6 +1163,7 @@ fn main() {
         Command::Eval(a) => eval_cmd::run(a),
         Command::Completions { shell } => clean(print_completions(shell)),
         Command::Man => clean(print_man_page()),
+        Command::Config(a) => clean(print_config(&a.config)),
     };
     match result {
         Ok(outcome) => {
@@ -1172,6 +1183,21 @@ fn main() {
 fn print_completions(shell: clap_complete::Shell) -> Result<()> {
     use clap::CommandFactory;
     clap_complete::generate(shell, &mut Cli::command(), "strainmatch", &mut std::io::stdout().lock());
+    Ok(())
+}
+
+/// The documented defaults file, built into the binary so that an installed `strainmatch` can show it.
+const DEFAULT_CONFIG: &str = include_str!("../config/default.toml");
+
+fn print_config(args: &ConfigArgs) -> Result<()> {
+    let config = args.load()?;
+    let mut out = std::io::stdout().lock();
+    if args.config.is_none() && args.sets().is_empty() {
+        out.write_all(DEFAULT_CONFIG.as_bytes())?;
+    } else {
+        writeln!(out, "# strainmatch: the effective configuration (defaults, preset, --config file, --set).")?;
+        out.write_all(toml::to_string(&config)?.as_bytes())?;
+    }
     Ok(())
 }
 

@@ -377,3 +377,33 @@ fn demo_output_goes_to_stdout() {
     let png = std::fs::read(tmp.path().join("d/space_time.png")).unwrap();
     assert_eq!(&png[1..4], b"PNG");
 }
+
+/// `strainmatch config` shows every key documented (the defaults file, also for an installed binary), and
+/// with overrides the effective configuration, which loads back as the same configuration.
+#[test]
+fn config_prints_the_documented_defaults_and_the_effective_configuration() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = run(&["config"], dir.path());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let documented = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/config/default.toml")).unwrap();
+    assert_eq!(stdout(&o), documented);
+
+    let sets = ["preset=paper", "labels.tau=0.4", "segments.max_lag=unlimited"];
+    let mut args = vec!["config"];
+    for s in &sets {
+        args.extend(["--set", s]);
+    }
+    let o = run(&args, dir.path());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let file = dir.path().join("effective.toml");
+    std::fs::write(&file, stdout(&o)).unwrap();
+    let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+    let expected = strainmatch::config::Config::load(None, &sets).unwrap();
+    let reloaded = strainmatch::config::Config::load(Some(&file), &[]).unwrap();
+    assert_eq!(reloaded, expected);
+    assert_ne!(reloaded, strainmatch::config::Config::default());
+
+    let o = run(&["config", "--set", "labels.tau=abc"], dir.path());
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("labels.tau"), "{}", stderr(&o));
+}
