@@ -58,19 +58,24 @@ pub struct EvalArgs {
     set: Vec<String>,
 }
 
+/// Writes the text report (to `--out` or stdout) and, with `--json`, the whole report as JSON.
+fn write_reports(args: &EvalArgs, text: &str, report: &impl serde::Serialize) -> Result<()> {
+    match &args.text {
+        Some(p) => fs::write(p, text).with_context(|| format!("writing {}", p.display()))?,
+        None => std::io::stdout().lock().write_all(text.as_bytes())?,
+    }
+    if let Some(p) = &args.json {
+        fs::write(p, serde_json::to_string_pretty(report)?).with_context(|| format!("writing {}", p.display()))?;
+    }
+    Ok(())
+}
+
 /// Runs `strainmatch eval`.
 pub fn run(args: EvalArgs) -> Result<Outcome> {
     let config = strainmatch::config::Config::load(args.config.as_deref(), &args.set)?;
     let Some(root) = &args.root else {
         let report = strainmatch::invariance::run_invariance(&args.invariance, &args.distractor, &config)?;
-        let text = report.to_text();
-        match &args.text {
-            Some(p) => fs::write(p, &text).with_context(|| format!("writing {}", p.display()))?,
-            None => std::io::stdout().lock().write_all(text.as_bytes())?,
-        }
-        if let Some(p) = &args.json {
-            fs::write(p, serde_json::to_string_pretty(&report)?).with_context(|| format!("writing {}", p.display()))?;
-        }
+        write_reports(&args, &report.to_text(), &report)?;
         return Ok(Outcome::clean());
     };
     let options = EvalOptions { stages: args.stages, focus: args.focus.clone(), keep_going: args.keep_going };
@@ -83,14 +88,7 @@ pub fn run(args: EvalArgs) -> Result<Outcome> {
     for w in &report.warnings {
         eprintln!("{w}");
     }
-    let text = report.to_text();
-    match &args.text {
-        Some(p) => fs::write(p, &text).with_context(|| format!("writing {}", p.display()))?,
-        None => std::io::stdout().lock().write_all(text.as_bytes())?,
-    }
-    if let Some(p) = &args.json {
-        fs::write(p, serde_json::to_string_pretty(&report)?).with_context(|| format!("writing {}", p.display()))?;
-    }
+    write_reports(&args, &report.to_text(), &report)?;
     if let Some(p) = &args.heatmap {
         render::heat_map(&report.labels(), &report.rho, Some(&report.groups()))
             .write_png(p)
