@@ -8,10 +8,9 @@ use std::hint::black_box;
 use std::sync::Arc;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use strainmatch::align::frame_match::{FrameMatcher, SignatureReference};
+use strainmatch::align::frame_match::FrameMatcher;
 use strainmatch::config::{SignatureSettings, StrainSettings};
 use strainmatch::mesh::Topology;
-use strainmatch::rng::SplitMix64;
 use strainmatch::signature::SignatureStage;
 use strainmatch::strain::StrainKernel;
 use strainmatch::synth::{MotionKind, MotionParams, generate};
@@ -48,22 +47,8 @@ fn signature_vs_kernel(c: &mut Criterion) {
     g.finish();
 }
 
-fn unit(rng: &mut SplitMix64, bins: usize) -> Vec<f64> {
-    let v: Vec<f64> = (0..bins).map(|_| rng.next_f64()).collect();
-    let norm = v.iter().map(|x| x * x).sum::<f64>().sqrt();
-    v.iter().map(|x| x / norm).collect()
-}
-
 fn live_frame(c: &mut Criterion) {
-    let mut rng = SplitMix64::new(7);
-    let bins = 24;
-    let references: Vec<SignatureReference> = (0..1000)
-        .map(|r| {
-            let sigs: Vec<Vec<f64>> = (0..300).map(|_| unit(&mut rng, bins)).collect();
-            SignatureReference::new(format!("ref{r}"), (0..300).collect(), &sigs, bins)
-        })
-        .collect();
-    let stream: Vec<Vec<f64>> = (0..256).map(|_| unit(&mut rng, bins)).collect();
+    let (references, stream) = strainmatch::synth::random_signature_library(7, 1000, 300, 24, 256);
     let mut matcher = FrameMatcher::new(Arc::new(references), 0.97, 1, 3);
     for (f, s) in stream.iter().enumerate().take(64) {
         matcher.push(f as u64, 0.0, s);

@@ -11,26 +11,11 @@
 
 use std::sync::Arc;
 
-use strainmatch::align::frame_match::{FrameMatcher, SignatureReference};
-use strainmatch::rng::SplitMix64;
-
-fn unit(rng: &mut SplitMix64, bins: usize) -> Vec<f64> {
-    let v: Vec<f64> = (0..bins).map(|_| rng.next_f64()).collect();
-    let norm = v.iter().map(|x| x * x).sum::<f64>().sqrt();
-    v.iter().map(|x| x / norm).collect()
-}
+use strainmatch::align::frame_match::FrameMatcher;
 
 fn main() {
     let frames: u64 = std::env::args().nth(1).and_then(|a| a.parse().ok()).unwrap_or(0);
-    let mut rng = SplitMix64::new(7);
-    let bins = 24;
-    let references: Vec<SignatureReference> = (0..1000)
-        .map(|r| {
-            let sigs: Vec<Vec<f64>> = (0..300).map(|_| unit(&mut rng, bins)).collect();
-            SignatureReference::new(format!("ref{r}"), (0..300).collect(), &sigs, bins)
-        })
-        .collect();
-    let stream: Vec<Vec<f64>> = (0..256).map(|_| unit(&mut rng, bins)).collect();
+    let (references, stream) = strainmatch::synth::random_signature_library(7, 1000, 300, 24, 256);
     let mut matcher = FrameMatcher::new(Arc::new(references), 0.97, 1, 3);
     let mut events = 0usize;
     for t in 0..frames {

@@ -381,6 +381,39 @@ pub fn skeleton_key_frame_graph(parent: &[usize], active: &[bool]) -> crate::gra
     KeyFrameGraph::from_kinds(&kinds, &edges)
 }
 
+/// A random unit-length signature of `bins` bins (non-negative entries, like a square-rooted histogram).
+pub fn random_signature(rng: &mut SplitMix64, bins: usize) -> Vec<f64> {
+    let v: Vec<f64> = (0..bins).map(|_| rng.next_f64()).collect();
+    let norm = v.iter().map(|x| x * x).sum::<f64>().sqrt();
+    v.iter().map(|x| x / norm).collect()
+}
+
+/// A synthetic library for measuring the per-frame matcher: `references` references of `frames` random
+/// signatures of `bins` bins each, and a live stream of `stream` random signatures, all from `seed`.
+/// Shared by the signature benchmark and the `live_frame_cost` example, so both measure the same work.
+pub fn random_signature_library(
+    seed: u64,
+    references: usize,
+    frames: usize,
+    bins: usize,
+    stream: usize,
+) -> (Vec<crate::align::frame_match::SignatureReference>, Vec<Vec<f64>>) {
+    let mut rng = SplitMix64::new(seed);
+    let refs = (0..references)
+        .map(|r| {
+            let sigs: Vec<Vec<f64>> = (0..frames).map(|_| random_signature(&mut rng, bins)).collect();
+            crate::align::frame_match::SignatureReference::new(
+                format!("ref{r}"),
+                (0..frames as u64).collect(),
+                &sigs,
+                bins,
+            )
+        })
+        .collect();
+    let live = (0..stream).map(|_| random_signature(&mut rng, bins)).collect();
+    (refs, live)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
