@@ -39,7 +39,7 @@ fn signature_vs_kernel(c: &mut Criterion) {
     g.bench_function(format!("signature_{n}_triangles"), |b| {
         b.iter(|| black_box(stage.push(&seq.frames[1], &strain, &areas)))
     });
-    let running = SignatureSettings { speed: "running".into(), ..Default::default() };
+    let running = SignatureSettings { speed: strainmatch::config::SignatureSpeed::Running, ..Default::default() };
     let mut stage = SignatureStage::new(&topology, &running, &strain_settings);
     g.bench_function(format!("signature_running_{n}_triangles"), |b| {
         b.iter(|| black_box(stage.push(&seq.frames[1], &strain, &areas)))

@@ -2,17 +2,17 @@
 //! peak memory, so that "memory flat in the length of a stream" is measured rather than claimed.
 //!
 //! - `cargo run --release --example soak -- 1000` and `-- 100000`: frames generated on the fly (no disk),
-//!   through `run_threaded`; prints frames, key frames, seconds and peak resident memory (VmHWM).
+//!   through `Pipeline::run_threaded`; prints frames, key frames, seconds and peak resident memory (VmHWM).
 //! - `cargo run --release --example soak -- --pc2 target/soak.pc2 100000`: writes the same stream as a PC2
 //!   point cache (and `target/soak.obj` for its faces), streaming, for `strainmatch replay target/soak.pc2`.
 
 use std::io::Write;
 
-use strainmatch::config::Config;
-use strainmatch::events::Event;
+use strainmatch::Config;
+use strainmatch::Event;
 use strainmatch::io::pc2::Pc2Header;
 use strainmatch::mesh::{Frame, Topology};
-use strainmatch::pipeline::{Input, Pipeline, run_threaded};
+use strainmatch::pipeline::{Input, Pipeline};
 use strainmatch::synth::{MotionKind, MotionParams, generate};
 
 /// Peak resident set size in kB, from /proc (Linux).
@@ -59,11 +59,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     });
     let start = std::time::Instant::now();
     let mut key_frames = 0u64;
-    run_threaded(pipeline, inputs, 16, |e| {
-        key_frames += matches!(e, Event::KeyFrame(_)) as u64;
-        Ok::<(), ()>(())
-    })
-    .expect("the sink never fails");
+    pipeline
+        .run_threaded(inputs, 16, |e| {
+            key_frames += matches!(e, Event::KeyFrame(_)) as u64;
+            Ok::<(), ()>(())
+        })
+        .expect("the sink never fails");
     let secs = start.elapsed().as_secs_f64();
     println!(
         "{n} frames × {} triangles: {key_frames} key frames in {secs:.2} s ({:.0} frames/s), peak RSS {} kB",

@@ -19,19 +19,23 @@ use crate::codebook::{Codebook, CodebookError, ReferenceSequence, TrainingSequen
 use crate::graph::ged::ProgressFn;
 use crate::pipeline::reference_symbols;
 
-use crate::config::{Config, SigmaPolicy, SignatureSettings};
+use crate::config::{CodebookMode, Config, Metric, SigmaPolicy, SignatureSettings, SymbolKind};
 use crate::events::{Event, KeyFrame};
 use crate::io::ReadError;
-use crate::labels::{Labeler, StrainSum};
+use crate::labels::StrainSum;
+use crate::labels::{LabelFrame, smooth_strain};
 use crate::math::Vec3;
 use crate::mesh::{Frame, Topology, TopologyError};
 use crate::pipeline::{
-    FrontOutput, FrontStage, Input, Observed, Pipeline, PipelineError, PostStage, inputs_from_positions,
+    Chain, FrontStage, Input, Node, Pipeline, PipelineError, PostStage, RunOptions, Tap, events_only,
+    inputs_from_positions, run_inline,
 };
 use crate::render::SegmentBox;
 use crate::segment::Segment;
 use crate::sources::replay::ReplaySource;
 use crate::sources::{FrameSource, SourceItem};
+use crate::strain::StrainFrame;
+use std::convert::Infallible;
 
 /// Why a batch job failed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -173,18 +177,18 @@ fn topology_of(frame: &Frame, path: &Path) -> Result<Topology, BatchError> {
 }
 
 /// Mean (prepared) strain over every triangle of every readable frame: the paper's global σ, first pass.
+/// The front stage and the labels' smoothing, chained, without labelling.
 fn global_mean_strain(inputs: impl Iterator<Item = Input>, topology: &Topology, config: &Config) -> f64 {
-    let mut front = FrontStage::new(topology, config);
-    let mut prep = Labeler::with_global_mean(topology, &config.labels, 0.0);
     let mut sum = StrainSum::default();
-    for input in inputs {
-        for out in front.push(input) {
-            if let FrontOutput::Strain(mut s) = out {
-                prep.prepare(&mut s.strain);
-                sum.add_frame(&s.strain);
-            }
-        }
-    }
+    let (mut values, mut scratch) = (Vec::new(), Vec::new());
+    let rounds = config.labels.smoothing;
+    let mut chain = Node::new(FrontStage::new(topology, config)).then(Tap::new(|s: &StrainFrame| {
+        values.clone_from(&s.strain);
+        smooth_strain(topology, &mut values, &mut scratch, rounds);
+        sum.add_frame(&values);
+    }));
+    let _ = run_inline(&mut chain, inputs, RunOptions::default(), |_| Ok::<(), Infallible>(()));
+    drop(chain);
     sum.mean()
 }
 
@@ -202,7 +206,7 @@ fn batch_pipeline(
     }
 }
 
-/// Runs `inputs` through `pipeline`, keeping what `keep` asks for.
+/// Runs `inputs` through `pipeline` (its stages chained with taps that keep what `keep` asks for).
 fn run_pipeline(
     name: String,
     topology: Topology,
@@ -211,44 +215,57 @@ fn run_pipeline(
     keep: Keep,
     progress: &mut dyn FnMut(u64),
 ) -> SequenceRun {
-    pipeline.segments_mut().segmenter_mut().record_finished(keep.st);
+    pipeline.segments.segmenter_mut().record_finished(keep.st);
+    let (mut frames, mut times, mut signatures) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut strain, mut labels, mut events) = (Vec::new(), Vec::new(), Vec::new());
+    let Pipeline { front, labels: labeler, segments, post } = pipeline;
+    let mut chain = Node::new(front)
+        .then(Tap::new(|s: &StrainFrame| {
+            frames.push(s.index);
+            times.push(s.time);
+            signatures.push(s.signature.clone());
+            if keep.strain {
+                strain.push(s.strain.clone());
+            }
+        }))
+        .then(labeler)
+        .then(Tap::new(|l: &LabelFrame| {
+            if keep.labels || keep.st {
+                labels.push(l.deformed.clone());
+            }
+        }))
+        .then(segments)
+        .then(post);
+    let mut consumed = 0u64;
+    let counted = inputs.inspect(|_| {
+        consumed += 1;
+        progress(consumed);
+    });
+    let _ = run_inline(
+        &mut chain,
+        counted,
+        RunOptions::default(),
+        events_only(|e| {
+            events.push(e);
+            Ok::<(), Infallible>(())
+        }),
+    );
+    let finished =
+        if keep.st { chain.first_mut().second_mut().stage_mut().segmenter_mut().take_finished() } else { Vec::new() };
+    drop(chain);
     let mut run = SequenceRun {
         name,
         topology,
-        events: Vec::new(),
-        frames: Vec::new(),
-        times: Vec::new(),
-        strain: Vec::new(),
-        labels: Vec::new(),
+        events,
+        frames,
+        times,
+        strain,
+        labels,
         st: Vec::new(),
-        segments: Vec::new(),
-        signatures: Vec::new(),
+        segments: finished,
+        signatures,
     };
-    for (consumed, input) in inputs.enumerate() {
-        let events = pipeline.push_observed(input, &mut |o| match o {
-            Observed::Strain(s) => {
-                run.frames.push(s.index);
-                run.signatures.push(s.signature.clone());
-                run.times.push(s.time);
-                if keep.strain {
-                    run.strain.push(s.strain.clone());
-                }
-            }
-            Observed::Labels(l) => {
-                if keep.labels || keep.st {
-                    run.labels.push(l.deformed.clone());
-                }
-            }
-        });
-        run.events.extend(events);
-        progress(consumed as u64 + 1);
-        if pipeline.stopped() {
-            break;
-        }
-    }
-    run.events.extend(pipeline.finish());
     if keep.st {
-        run.segments = pipeline.segments_mut().segmenter_mut().take_finished();
         let n = run.topology.triangle_count();
         run.st = vec![vec![false; n]; run.frames.len()];
         for s in &run.segments {
@@ -545,15 +562,15 @@ fn aligned_frames(alignment: &Alignment, a: &ReferenceSequence, b: &ReferenceSeq
 }
 
 fn normalisation(config: &Config) -> Normalisation {
-    config.alignment.normalize.parse().unwrap_or(Normalisation::Geometric)
+    config.alignment.normalize
 }
 
 /// The similarity matrix of segmented sequences under `metric`: `paper` (in `codebook.mode`, `library` or
 /// `pairwise`), `signature` (DTW on per-frame signatures; the explanation aligns frames) or `fused`.
 pub fn similarity(runs: &[SequenceRun], config: &Config) -> Result<SimilarityReport, BatchError> {
-    match config.metric.as_str() {
-        "signature" => Ok(signature_similarity(runs, config)),
-        "fused" => {
+    match config.metric {
+        Metric::Signature => Ok(signature_similarity(runs, config)),
+        Metric::Fused => {
             let mut report = paper_similarity(runs, config)?;
             let signature = signature_similarity(runs, config);
             report.rho = fuse(&signature.rho, &report.rho, config.signature.fused_weight);
@@ -564,7 +581,7 @@ pub fn similarity(runs: &[SequenceRun], config: &Config) -> Result<SimilarityRep
             report.signature_pairs = signature.pairs;
             Ok(report)
         }
-        _ => paper_similarity(runs, config),
+        Metric::Paper => paper_similarity(runs, config),
     }
 }
 
@@ -633,10 +650,10 @@ fn signature_similarity(runs: &[SequenceRun], config: &Config) -> SimilarityRepo
 
 /// The paper's similarity matrix, in `codebook.mode` (`library` or `pairwise`).
 fn paper_similarity(runs: &[SequenceRun], config: &Config) -> Result<SimilarityReport, BatchError> {
-    let embeddings = config.alignment.symbols == "embeddings";
+    let embeddings = config.alignment.symbols == SymbolKind::Embeddings;
     let names: Vec<String> = runs.iter().map(|r| r.name.clone()).collect();
     let n = runs.len();
-    if config.codebook.mode == "pairwise" {
+    if config.codebook.mode == CodebookMode::Pairwise {
         let training: Vec<TrainingSequence> = runs.iter().map(training_sequence).collect();
         let index: Vec<(usize, usize)> = (0..n).flat_map(|a| (a + 1..n).map(move |b| (a, b))).collect();
         let pairs: Vec<PairReport> = index

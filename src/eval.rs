@@ -23,10 +23,10 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::align::similarity::similarity_matrix;
-use crate::align::{Normalisation, Scoring, Symbol};
+use crate::align::{Scoring, Symbol};
 use crate::batch::{self, BatchError, Keep, SequenceRun};
 use crate::codebook::Codebook;
-use crate::config::Config;
+use crate::config::{Config, Metric};
 use crate::graph::KeyFrameGraph;
 use crate::graph::ged::{Ged, distance_matrix};
 use crate::pipeline::reference_symbols;
@@ -477,10 +477,10 @@ fn stage_matrices(runs: &[SequenceRun], codebook: &Codebook, config: &Config) ->
 
 /// The library-mode matrix over an already trained codebook (what `batch::similarity` computes).
 fn library_matrix(codebook: &Codebook, config: &Config, names: &[String]) -> Result<Vec<Vec<f64>>, EvalError> {
-    let embeddings = config.alignment.symbols == "embeddings";
+    let embeddings = config.alignment.symbols == crate::config::SymbolKind::Embeddings;
     let scoring = Scoring::from_settings(&codebook.centres, &config.alignment).map_err(BatchError::from)?;
     let symbols: Vec<Vec<Symbol>> = codebook.references.iter().map(|r| reference_symbols(r, embeddings)).collect();
-    let normalisation = config.alignment.normalize.parse().unwrap_or(Normalisation::Geometric);
+    let normalisation = config.alignment.normalize;
     Ok(similarity_matrix(&symbols, names, &scoring, normalisation).map_err(BatchError::from)?.rho)
 }
 
@@ -581,10 +581,10 @@ pub fn evaluate(
     }
     let mut timings = Timings { segment: start.elapsed().as_secs_f64(), ..Timings::default() };
     let names: Vec<String> = runs.iter().map(|r| r.name.clone()).collect();
-    let need_paper = config.metric != "signature" || options.stages;
+    let need_paper = config.metric != Metric::Signature || options.stages;
     let (paper_rho, mut stages) = if !need_paper {
         (Vec::new(), Vec::new())
-    } else if config.codebook.mode == "pairwise" {
+    } else if config.codebook.mode == crate::config::CodebookMode::Pairwise {
         let t = Instant::now();
         let report = batch::similarity(&runs, config)?;
         timings.codebook = t.elapsed().as_secs_f64();
@@ -612,7 +612,7 @@ pub fn evaluate(
         timings.stages = t.elapsed().as_secs_f64();
         (rho, stages)
     };
-    let rho = if config.metric == "paper" {
+    let rho = if config.metric == Metric::Paper {
         paper_rho
     } else {
         let t = Instant::now();
@@ -622,7 +622,7 @@ pub fn evaluate(
             let (_, _, retrieval, _, focus) = score(&class_names, &signature, &options.focus);
             stages.push(StageScore { stage: "signature DTW (ρ)".into(), retrieval, focus });
         }
-        if config.metric == "fused" {
+        if config.metric == Metric::Fused {
             batch::fuse(&signature, &paper_rho, config.signature.fused_weight)
         } else {
             signature

@@ -265,7 +265,7 @@ pub fn run_invariance(
             .collect();
         out.push(SequenceInvariance { name: original.name.clone(), variants, distractors: distractor_rho });
     }
-    Ok(InvarianceReport { metric: config.metric.clone(), sequences: out })
+    Ok(InvarianceReport { metric: config.metric.to_string(), sequences: out })
 }
 
 #[cfg(test)]

@@ -5,6 +5,7 @@
 use std::fs;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicBool;
 
 mod eval_cmd;
 
@@ -12,20 +13,19 @@ use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::Ordering;
 
-use strainmatch::batch::Keep;
-use strainmatch::checkpoint::Checkpoint;
+use strainmatch::checkpoint::{CheckpointStore, FileStore};
 use strainmatch::codebook::Codebook;
 use strainmatch::config::Config;
-use strainmatch::events::{Envelope, Event, SCHEMA_VERSION};
+use strainmatch::events::Event;
+use strainmatch::export::{SegmentOutputs, matrix_csv};
 use strainmatch::live_view::{self, Console, LiveView};
-use strainmatch::mesh::Topology;
-use strainmatch::pipeline::{
-    Ending, Input, Pipeline, PipelineState, PostStage, RunOptions, RunOutput, run_threaded_with,
-};
+use strainmatch::pipeline::PostStage;
 use strainmatch::render;
 use strainmatch::report::{self, FrameTally, Outcome};
+use strainmatch::runtime::live::{self, Start, Stream};
+use strainmatch::sinks::{Inspect, JsonLines, Sink};
 use strainmatch::sources::replay::ReplaySource;
 use strainmatch::sources::watch::WatchSource;
 use strainmatch::sources::{FrameSource, SourceItem, SystemClock};
@@ -218,6 +218,10 @@ struct LiveCommon {
     /// Bounded channel capacity between stages.
     #[arg(long, default_value_t = 16)]
     capacity: usize,
+    /// Start over: forget the state in --state (even one made for another recording or configuration)
+    /// and write a new event log.
+    #[arg(long)]
+    restart: bool,
 }
 
 #[derive(Args)]
@@ -397,56 +401,14 @@ fn non_negative(s: &str) -> Result<f64, String> {
     }
 }
 
-/// Writes events as JSON Lines with sequence numbers, counting the bytes written (for checkpoints).
-struct EventWriter {
-    out: Box<dyn Write>,
-    seq: u64,
-    bytes: u64,
-}
-
-impl EventWriter {
-    fn open(path: Option<&Path>) -> Result<Self> {
-        let out: Box<dyn Write> = match path {
-            Some(p) => {
-                Box::new(BufWriter::new(fs::File::create(p).with_context(|| format!("creating {}", p.display()))?))
-            }
-            None => Box::new(BufWriter::new(std::io::stdout().lock())),
-        };
-        Ok(Self { out, seq: 0, bytes: 0 })
+/// Writes `events` as a new JSON Lines log at `path` (stdout without one).
+fn write_events(path: Option<&Path>, events: impl IntoIterator<Item = Event>) -> Result<()> {
+    let mut sink = JsonLines::new(path);
+    for e in events {
+        sink.event(e)?;
     }
-
-    /// Continues a log: cuts the file back to `bytes` (dropping events written after the checkpoint) and
-    /// appends from there, numbering from `seq`.
-    fn resume(path: Option<&Path>, bytes: u64, seq: u64) -> Result<Self> {
-        let out: Box<dyn Write> = match path {
-            Some(p) => {
-                let f = fs::OpenOptions::new()
-                    .create(true)
-                    .truncate(false)
-                    .write(true)
-                    .open(p)
-                    .with_context(|| format!("opening {}", p.display()))?;
-                f.set_len(bytes).with_context(|| format!("cutting {} back to its checkpoint", p.display()))?;
-                let mut f = f;
-                std::io::Seek::seek(&mut f, std::io::SeekFrom::End(0))?;
-                Box::new(BufWriter::new(f))
-            }
-            None => Box::new(BufWriter::new(std::io::stdout().lock())),
-        };
-        Ok(Self { out, seq, bytes })
-    }
-
-    fn write(&mut self, event: Event) -> std::io::Result<()> {
-        let env = Envelope { v: SCHEMA_VERSION, seq: self.seq, event };
-        self.seq += 1;
-        let line = env.to_json_line();
-        self.bytes += line.len() as u64 + 1;
-        writeln!(self.out, "{line}")
-    }
-
-    fn flush(&mut self) -> std::io::Result<()> {
-        self.out.flush()
-    }
+    sink.flush()?;
+    Ok(())
 }
 
 fn progress_bar(total: u64, what: &str) -> ProgressBar {
@@ -462,69 +424,36 @@ fn progress_bar(total: u64, what: &str) -> ProgressBar {
 
 fn cmd_segment(args: SegmentArgs) -> Result<Outcome> {
     let config = args.config.load()?;
-    let keep = Keep {
-        strain: args.dump_strain.is_some(),
-        labels: args.dump_labels.is_some() || args.image.is_some() || args.ply_dir.is_some() || args.gltf_out.is_some(),
-        st: args.dump_st.is_some() || args.image.is_some() || args.ply_dir.is_some() || args.gltf_out.is_some(),
+    let outputs = SegmentOutputs {
+        strain: args.dump_strain,
+        labels: args.dump_labels,
+        st: args.dump_st,
+        image: args.image,
+        ply_dir: args.ply_dir,
+        dot_dir: args.dot_dir,
+        gltf: args.gltf_out,
+        signature: args.dump_signature,
     };
     let post = match &args.library {
         Some(p) => Some(PostStage::with_codebook(Arc::new(Codebook::load(p)?), &config)?),
         None => None,
     };
     let bar = progress_bar(0, "segment");
-    let run = strainmatch::batch::segment_sequence_with(&args.seq, &config, keep, post, &mut |done, total| {
-        bar.set_length(total);
-        bar.set_position(done);
-    })?;
+    let run =
+        strainmatch::batch::segment_sequence_with(&args.seq, &config, outputs.keep(), post, &mut |done, total| {
+            bar.set_length(total);
+            bar.set_position(done);
+        })?;
     bar.finish_and_clear();
-    let mut writer = EventWriter::open(args.events.as_deref())?;
-    let key_frames = run.key_frames().len();
     let mut tally = FrameTally::new(config.input.on_error);
-    for e in run.events.iter().cloned() {
-        if let Some(warning) = tally.observe(&e) {
+    for e in &run.events {
+        if let Some(warning) = tally.observe(e) {
             eprintln!("{warning}");
         }
-        writer.write(e)?;
     }
-    writer.flush()?;
-    let (rows, n) = (run.frames.len(), run.topology.triangle_count());
-    if let Some(p) = &args.dump_strain {
-        let flat: Vec<f64> = run.strain.iter().flatten().copied().collect();
-        strainmatch::io::npy::write_npy_f64(p, rows, n, &flat).with_context(|| format!("writing {}", p.display()))?;
-    }
-    if let Some(p) = &args.dump_signature {
-        let flat: Vec<f64> = run.signatures.iter().flatten().copied().collect();
-        strainmatch::io::npy::write_npy_f64(p, rows, config.signature.bins, &flat)
-            .with_context(|| format!("writing {}", p.display()))?;
-    }
-    let as_u8 = |m: &[Vec<bool>]| -> Vec<u8> { m.iter().flatten().map(|&b| b as u8).collect() };
-    if let Some(p) = &args.dump_labels {
-        strainmatch::io::npy::write_npy_u8(p, rows, n, &as_u8(&run.labels))
-            .with_context(|| format!("writing {}", p.display()))?;
-    }
-    if let Some(p) = &args.dump_st {
-        strainmatch::io::npy::write_npy_u8(p, rows, n, &as_u8(&run.st))
-            .with_context(|| format!("writing {}", p.display()))?;
-    }
-    if let Some(p) = &args.image {
-        let name = strainmatch::names::resolve_paths(std::slice::from_ref(&args.seq))?.remove(0).name;
-        let title = format!("{name}: {rows} frames x {n} triangles, {key_frames} key frames");
-        run.figure(&title).write_png(p).with_context(|| format!("writing {}", p.display()))?;
-    }
-    if let Some(dir) = &args.ply_dir {
-        write_coloured_plys(&args.seq, dir, &config, &run)?;
-    }
-    if let Some(path) = &args.gltf_out {
-        write_labelled_glb(&args.seq, path, &config, &run)?;
-    }
-    if let Some(dir) = &args.dot_dir {
-        fs::create_dir_all(dir)?;
-        for k in run.key_frames() {
-            let name = format!("key_{:05}", k.frame);
-            fs::write(dir.join(format!("{name}.dot")), k.graph.to_dot(&name))?;
-        }
-    }
-    tracing::info!(sequence = %run.name, frames = rows, triangles = n, key_frames, "segmented");
+    write_events(args.events.as_deref(), run.events.iter().cloned())?;
+    outputs.write(&args.seq, &config, &run)?;
+    tracing::info!(sequence = %run.name, frames = run.frames.len(), key_frames = run.key_frames().len(), "segmented");
     Ok(tally.outcome())
 }
 
@@ -635,57 +564,6 @@ fn prepare_out(dir: &Path, force: bool) -> Result<()> {
     Ok(())
 }
 
-/// Writes every processed frame of `seq` as `DIR/frame_NNNNN.ply`, faces coloured by their label and ST.
-fn write_coloured_plys(seq: &Path, dir: &Path, config: &Config, run: &strainmatch::batch::SequenceRun) -> Result<()> {
-    fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    let mut source = ReplaySource::open(seq, &config.input, None)?;
-    let faces = run.topology.faces();
-    let mut colours = vec![[0u8; 3]; faces.len()];
-    while let Some(item) = source.next_item() {
-        let SourceItem::Frame(frame) = item else { continue };
-        let Ok(row) = run.frames.binary_search(&frame.index) else { continue };
-        for (t, c) in colours.iter_mut().enumerate() {
-            *c = render::category(run.labels[row][t], run.st[row][t]);
-        }
-        let path = dir.join(format!("frame_{:05}.ply", frame.index));
-        let mut w = BufWriter::new(fs::File::create(&path).with_context(|| format!("creating {}", path.display()))?);
-        strainmatch::io::write_ply(
-            &mut w,
-            &frame.positions,
-            faces,
-            Some(&colours),
-            strainmatch::io::PlyFormat::BinaryLittleEndian,
-        )?;
-        w.flush()?;
-    }
-    Ok(())
-}
-
-/// Re-reads the recording and writes it as a labelled GLB (refusing to replace an existing file).
-fn write_labelled_glb(seq: &Path, out: &Path, config: &Config, run: &strainmatch::batch::SequenceRun) -> Result<()> {
-    let mut source = ReplaySource::open(seq, &config.input, None)?;
-    let faces = run.topology.faces();
-    let mut glb = strainmatch::gltf::write::LabelledGlb::new(faces);
-    let mut colours = vec![[0u8; 3]; faces.len()];
-    while let Some(item) = source.next_item() {
-        let SourceItem::Frame(frame) = item else { continue };
-        let Ok(row) = run.frames.binary_search(&frame.index) else { continue };
-        for (t, c) in colours.iter_mut().enumerate() {
-            *c = render::category(run.labels[row][t], run.st[row][t]);
-        }
-        glb.push(frame.time, &frame.positions, &colours);
-    }
-    let file = fs::OpenOptions::new()
-        .write(true)
-        .create_new(true)
-        .open(out)
-        .with_context(|| format!("creating {} (an existing file is not replaced)", out.display()))?;
-    let mut w = BufWriter::new(file);
-    glb.finish(&mut w)?;
-    w.flush()?;
-    Ok(())
-}
-
 /// A BVH retargeted onto the skinned glTF character `mesh` (joint names, optional map file).
 fn retarget_sequence(
     bvh: &strainmatch::motion::bvh::Bvh,
@@ -726,14 +604,8 @@ fn retarget_sequence(
 
 /// Writes frames as `DIR/0000.obj`, `DIR/0001.obj`, ...
 fn write_obj_frames(dir: &Path, faces: &[[u32; 3]], frames: &[Vec<strainmatch::math::Vec3>]) -> Result<()> {
-    fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    for (i, pos) in frames.iter().enumerate() {
-        let path = dir.join(format!("{i:04}.obj"));
-        let mut w = BufWriter::new(fs::File::create(&path).with_context(|| format!("creating {}", path.display()))?);
-        strainmatch::io::write_obj(&mut w, pos, faces)?;
-        w.flush()?;
-    }
-    Ok(())
+    strainmatch::io::write_obj_frames(dir, faces, frames)
+        .with_context(|| format!("writing frames to {}", dir.display()))
 }
 
 fn stderr_is_terminal() -> bool {
@@ -766,11 +638,7 @@ fn cmd_demo(args: DemoArgs) -> Result<Outcome> {
     }
     let result = strainmatch::demo::run_demo(&config, &mut |e| console.event(e))?;
     let outcome = console.finish();
-    let mut writer = EventWriter::open(Some(&out.join("events.jsonl")))?;
-    for e in &result.live_events {
-        writer.write(e.clone())?;
-    }
-    writer.flush()?;
+    write_events(Some(&out.join("events.jsonl")), result.live_events.iter().cloned())?;
     result.codebook.save(out.join("library.json"))?;
     let r = &result.similarity;
     render::heat_map(&r.names, &r.rho, None).write_png(&out.join("similarity.png"))?;
@@ -792,24 +660,6 @@ fn cmd_demo(args: DemoArgs) -> Result<Outcome> {
         out.display()
     );
     Ok(outcome)
-}
-
-fn matrix_csv(names: &[String], m: &[Vec<f64>]) -> String {
-    let quote = |s: &str| format!("\"{}\"", s.replace('"', "\"\""));
-    let mut out = String::from("name");
-    for n in names {
-        out.push(',');
-        out.push_str(&quote(n));
-    }
-    out.push('\n');
-    for (i, row) in m.iter().enumerate() {
-        out.push_str(&quote(&names[i]));
-        for v in row {
-            out.push_str(&format!(",{v:.6}"));
-        }
-        out.push('\n');
-    }
-    out
 }
 
 /// [`report::segment_named`] with a progress bar and the warnings on stderr.
@@ -923,217 +773,101 @@ fn cmd_similarity(args: SimilarityArgs) -> Result<Outcome> {
     Ok(outcome)
 }
 
-/// Shutdown flag set by SIGINT and SIGTERM: sources stop, the pipeline drains, the run ends cleanly.
-fn shutdown_flag() -> Result<Arc<AtomicBool>> {
-    let flag = Arc::new(AtomicBool::new(false));
-    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        signal_hook::flag::register(sig, flag.clone())?;
-    }
-    Ok(flag)
+/// The library of `--library` with its file's fingerprint (checkpoints remember which library they used).
+fn load_library(path: Option<&Path>) -> Result<Option<(Arc<Codebook>, u64)>> {
+    let Some(p) = path else { return Ok(None) };
+    let bytes = fs::read(p).with_context(|| format!("reading {}", p.display()))?;
+    let cb = Codebook::from_json_str_named(&String::from_utf8_lossy(&bytes), &p.display().to_string())?;
+    Ok(Some((Arc::new(cb), strainmatch::checkpoint::fingerprint(&bytes))))
 }
 
-/// Where a live command starts: afresh, or from a checkpoint.
-struct LiveStart {
-    /// The library, if any.
-    codebook: Option<Arc<Codebook>>,
-    /// Its file's fingerprint (checkpoints remember which library they were made with).
-    fingerprint: Option<u64>,
-    pipeline: Option<Pipeline>,
-    writer: EventWriter,
-    resume_after: Option<u64>,
-    consumed: u64,
+/// The first frame of the recording at `path`, if one reads (to check a checkpoint's recording on resume).
+fn first_frame(path: &Path, config: &Config) -> Option<strainmatch::mesh::Frame> {
+    let mut source = ReplaySource::open(path, &config.input, None).ok()?;
+    std::iter::from_fn(|| source.next_item()).find_map(|item| match item {
+        SourceItem::Frame(f) => Some(f),
+        _ => None,
+    })
 }
 
-/// Loads the library (if any) and the checkpoint (if `--state` names an existing one); `None` when the
-/// checkpoint says the stream already ended.
-fn live_start(args: &LiveCommon) -> Result<Option<LiveStart>> {
-    let (codebook, fingerprint) = match &args.library {
-        Some(p) => {
-            let bytes = fs::read(p).with_context(|| format!("reading {}", p.display()))?;
-            let text = String::from_utf8_lossy(&bytes);
-            let cb = Codebook::from_json_str_named(&text, &p.display().to_string())?;
-            (Some(Arc::new(cb)), Some(strainmatch::checkpoint::fingerprint(&bytes)))
-        }
-        None => (None, None),
-    };
-    let start = match args.state.as_deref().filter(|p| p.exists()) {
-        Some(state_path) => {
-            let cp = Checkpoint::load(state_path, fingerprint)?;
-            if cp.finished {
-                eprintln!(
-                    "{}: this stream already ended; nothing to resume (delete the state file to run it again)",
-                    state_path.display()
-                );
-                return Ok(None);
-            }
-            let state = cp.state.context("the checkpoint holds no state")?;
-            let mut pipeline = state.pipeline;
-            if let Some(cb) = &codebook {
-                pipeline.post_mut().attach_codebook(cb.clone());
-            }
-            tracing::info!(position = ?state.last_position, seq = cp.next_seq, "resuming from {}", state_path.display());
-            Some(LiveStart {
-                codebook,
-                fingerprint,
-                pipeline: Some(pipeline),
-                writer: EventWriter::resume(args.events.as_deref(), cp.events_bytes, cp.next_seq)?,
-                resume_after: state.last_position,
-                consumed: state.consumed,
-            })
-        }
-        None => Some(LiveStart {
-            codebook,
-            fingerprint,
-            pipeline: None,
-            writer: EventWriter::open(args.events.as_deref())?,
-            resume_after: None,
-            consumed: 0,
-        }),
-    };
-    Ok(start)
-}
-
-/// Runs a live pipeline over `source` until it ends, writing events, checkpoints and the live view.
+/// Runs a live command: checks its state file, opens the source after what the state holds, and streams
+/// events to the log (and the live view) until the source ends or a signal stops it.
 fn run_live(
-    mut source: Box<dyn FrameSource>,
+    recording: &Path,
     args: &LiveCommon,
     config: &Config,
-    start: LiveStart,
-    shutdown: Arc<AtomicBool>,
     stop_reading_on_shutdown: bool,
+    open: impl FnOnce(Option<u64>, Arc<AtomicBool>) -> Result<Box<dyn FrameSource>>,
 ) -> Result<Outcome> {
-    let LiveStart { codebook, fingerprint, pipeline, mut writer, consumed, .. } = start;
+    if config.labels.sigma == strainmatch::config::SigmaPolicy::Global {
+        return Err(strainmatch::labels::LabelError::GlobalNeedsSequence.into());
+    }
+    let shutdown = strainmatch::sources::shutdown_on_signals()?;
+    let name = fs::canonicalize(recording).unwrap_or_else(|_| recording.to_path_buf()).display().to_string();
+    let mut stream = Stream::new(name, config);
+    stream.capacity = args.capacity;
+    if let Some((codebook, fingerprint)) = load_library(args.library.as_deref())? {
+        stream = stream.with_library(codebook, fingerprint);
+    }
+    let mut store = args.state.as_ref().map(FileStore::new);
+    let probe = store.is_some().then(|| first_frame(recording, config)).flatten();
+    let start =
+        live::start(&stream, store.as_mut().map(|s| s as &mut dyn CheckpointStore), probe.as_ref(), args.restart)?;
+    if let Start::Ended(_) = start {
+        eprintln!(
+            "{}: this stream already ended; nothing to resume (--restart runs it again)",
+            args.state.as_deref().unwrap_or(Path::new("")).display()
+        );
+        return Ok(Outcome::clean());
+    }
+    let mut source = open(start.resume_after(), shutdown.clone())?;
+    // The live view: on by default on a terminal. Its status line counts frames, so the chain emits frame
+    // events for it; they go into the log only when events.frames asks for them.
     let target = live_view::view_target(args.quiet, args.events.is_none(), stdout_is_terminal(), stderr_is_terminal());
-    let view_on = target.is_some();
+    stream.frame_events = target.is_some();
     let mut console =
         Console::new(target.map(|t| (LiveView::new(false), t)), true, FrameTally::new(config.input.on_error));
-    let frames_wanted = config.events.frames;
-    let mut early = Vec::new();
-    let (pipeline, first) = match pipeline {
-        Some(mut p) => {
-            // A resumed per-frame matcher gets its references back from the library.
-            if let (Some(cb), Some(m)) = (&codebook, p.segments_mut().frame_matcher_mut()) {
-                m.attach(strainmatch::batch::signature_references(cb, config)?);
-            }
-            (p, None)
-        }
-        None => {
-            let first = loop {
-                match source.next_item() {
-                    Some(SourceItem::Frame(f)) => break f,
-                    Some(item) => early.push(Input::from(item)),
-                    // Stopped before anything arrived: nothing to do but say what was not taken.
-                    None if shutdown.load(Ordering::Relaxed) => {
-                        for input in &early {
-                            if let Input::Error { message, .. } = input {
-                                eprintln!("strainmatch: {message}");
-                            }
-                        }
-                        return Ok(Outcome::clean());
-                    }
-                    None => bail!("the stream ended before its first readable frame"),
-                }
-            };
-            let faces = first.faces.clone().with_context(|| {
-                format!("{}: the first frame carries no faces; it fixes the topology, so it must be an OBJ or PLY with faces", first.origin)
-            })?;
-            let topology = Topology::from_shared(first.positions.len(), faces)
-                .map_err(|e| anyhow::anyhow!("{}: {e}", first.origin))?;
-            // The live view's status line counts frames: it needs the frame events, which are then left out
-            // of the log unless events.frames asks for them.
-            let mut with_frames = config.clone();
-            with_frames.events.frames |= view_on;
-            let mut pipeline = Pipeline::new(&topology, &with_frames)?;
-            if let Some(cb) = &codebook {
-                pipeline.set_post(PostStage::with_codebook(cb.clone(), config)?);
-                if config.metric != "paper" {
-                    pipeline.set_frame_matcher(strainmatch::batch::frame_matcher(cb, config)?);
-                }
-            }
-            (pipeline, Some(first))
-        }
-    };
+    let log_frames = config.events.frames;
+    let mut sink = Inspect::new(JsonLines::new(args.events.as_deref()), |e: &Event| {
+        console.event(e);
+        log_frames || !matches!(e, Event::Frame { .. })
+    });
     let flag = shutdown.clone();
-    let rest = std::iter::from_fn(move || {
+    let items = std::iter::from_fn(move || {
         // A watch source drains what is complete and ends by itself on shutdown; a replay stops reading.
         if stop_reading_on_shutdown && flag.load(Ordering::Relaxed) {
             return None;
         }
         source.next_item()
     });
-    let inputs = early.into_iter().chain(first.map(Input::Frame)).chain(rest.map(Input::from));
-    let state_path = args.state.clone();
-    let options = RunOptions {
-        capacity: args.capacity,
-        checkpoint_every: state_path.as_ref().map(|_| config.checkpoint.every),
-        consumed,
-    };
-    let with_state = state_path.is_some();
-    let ending = move || if with_state && shutdown.load(Ordering::Relaxed) { Ending::Pause } else { Ending::Finish };
-    let save = |state: Option<PipelineState>, writer: &mut EventWriter| -> Result<()> {
-        let Some(path) = &state_path else { return Ok(()) };
-        writer.flush()?;
-        let finished = state.is_none();
-        let cp = Checkpoint {
-            format: strainmatch::checkpoint::FORMAT.into(),
-            version: strainmatch::pipeline::STATE_VERSION,
-            next_seq: writer.seq,
-            events_bytes: writer.bytes,
-            library: fingerprint,
-            finished,
-            state,
-        };
-        cp.save(path)?;
-        Ok(())
-    };
-    run_threaded_with(pipeline, inputs, options, &ending, |out| -> Result<()> {
-        match out {
-            RunOutput::Event(e) => {
-                console.event(&e);
-                if frames_wanted || !matches!(e, Event::Frame { .. }) {
-                    writer.write(e)?;
-                    writer.flush()?;
-                }
-            }
-            RunOutput::Checkpoint(state) => save(Some(*state), &mut writer)?,
-            // A finished stream is marked so, so that a restart does not run it twice.
-            RunOutput::Ended(Ending::Finish) => save(None, &mut writer)?,
-            RunOutput::Ended(Ending::Pause) => {}
-        }
-        Ok(())
-    })?;
-    writer.flush()?;
-    Ok(console.finish())
-}
-
-/// Live commands cannot take the whole-sequence σ: say so before watching or reading anything.
-fn check_live_config(config: &Config) -> Result<()> {
-    if config.labels.sigma == strainmatch::config::SigmaPolicy::Global {
-        return Err(strainmatch::labels::LabelError::GlobalNeedsSequence.into());
+    let store = store.as_mut().map(|s| s as &mut dyn CheckpointStore);
+    let outcome = live::run(&stream, start, items, &mut sink, store, Some(&shutdown))?;
+    // Stopped before anything arrived: nothing to do but say what was not taken.
+    for message in &outcome.untaken {
+        eprintln!("strainmatch: {message}");
     }
-    Ok(())
+    drop(sink);
+    Ok(console.finish())
 }
 
 fn cmd_watch(args: LiveArgs) -> Result<Outcome> {
     let config = args.config.load()?;
-    check_live_config(&config)?;
-    let shutdown = shutdown_flag()?;
-    let Some(start) = live_start(&args.live)? else { return Ok(Outcome::clean()) };
-    let source = WatchSource::start(&args.dir, &config.input, &config.watch, shutdown.clone(), start.resume_after)?;
-    eprintln!("watching {} (SIGINT or SIGTERM to stop)", args.dir.display());
-    run_live(Box::new(source), &args.live, &config, start, shutdown, false)
+    run_live(&args.dir, &args.live, &config, false, |resume_after, shutdown| {
+        let source = WatchSource::start(&args.dir, &config.input, &config.watch, shutdown, resume_after)?;
+        eprintln!("watching {} (SIGINT or SIGTERM to stop)", args.dir.display());
+        Ok(Box::new(source))
+    })
 }
 
 fn cmd_replay(args: ReplayArgs) -> Result<Outcome> {
     let config = args.config.load()?;
-    check_live_config(&config)?;
-    let shutdown = shutdown_flag()?;
-    let Some(start) = live_start(&args.live)? else { return Ok(Outcome::clean()) };
-    let mut source = ReplaySource::open(&args.seq, &config.input, start.resume_after)?;
-    if args.realtime {
-        source = source.with_pacing(Box::new(SystemClock::new()));
-    }
-    run_live(Box::new(source), &args.live, &config, start, shutdown, true)
+    run_live(&args.seq, &args.live, &config, true, |resume_after, _| {
+        let mut source = ReplaySource::open(&args.seq, &config.input, resume_after)?;
+        if args.realtime {
+            source = source.with_pacing(Box::new(SystemClock::new()));
+        }
+        Ok(Box::new(source))
+    })
 }
 
 fn is_broken_pipe(e: &anyhow::Error) -> bool {

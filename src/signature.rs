@@ -128,6 +128,10 @@ pub struct SignatureStage {
     /// For `lag > 1`: one kernel per residue of the frame count modulo the lag, so that kernel `j` sees
     /// frames `j, j + lag, …` and gives each one's strain against the frame `lag` steps back.
     kernels: Vec<StrainKernel>,
+    /// For `lag > 1`: the positions of the frame each kernel saw last (slot `j` for kernel `j`), buffers
+    /// reused, so that a checkpoint can rebuild the kernels from `V` points per slot instead of their
+    /// per-triangle matrices.
+    ring: Vec<Vec<Vec3>>,
     /// The topology, kept for smoothing only.
     topology: Option<Topology>,
     /// Area-weighted strain sum and area sum of the frames so far (first frame excluded), for `running`.
@@ -150,9 +154,10 @@ impl SignatureStage {
         let lag = settings.lag.max(1);
         Self {
             bins: Bins::of(settings),
-            running_speed: settings.speed == "running",
+            running_speed: settings.speed == crate::config::SignatureSpeed::Running,
             smoothing: settings.smoothing,
             kernels: if lag > 1 { (0..lag).map(|_| StrainKernel::new(topology, strain)).collect() } else { Vec::new() },
+            ring: if lag > 1 { vec![Vec::new(); lag] } else { Vec::new() },
             topology: (settings.smoothing > 0).then(|| topology.clone()),
             strain_area: 0.0,
             area: 0.0,
@@ -178,10 +183,12 @@ impl SignatureStage {
             self.values.extend_from_slice(strain);
         } else {
             let lag = self.kernels.len() as u64;
-            let k = &mut self.kernels[(self.frames % lag) as usize];
+            let slot = (self.frames % lag) as usize;
             self.values.resize(n, 0.0);
             self.lag_areas.resize(n, 0.0);
-            k.push(positions, &mut self.values, &mut self.lag_areas);
+            self.kernels[slot].push(positions, &mut self.values, &mut self.lag_areas);
+            self.ring[slot].clear();
+            self.ring[slot].extend_from_slice(positions);
             if self.frames < lag {
                 // No frame `lag` steps back yet: the strain against the previous frame stands in.
                 self.values.copy_from_slice(strain);
@@ -208,6 +215,74 @@ impl SignatureStage {
         let mut out = vec![0.0; self.bins.count];
         signature_of(&self.values, areas, scale, &self.bins, &mut self.bin_scratch, &mut out);
         out
+    }
+}
+
+/// What a checkpoint keeps of a [`SignatureStage`]: counters, and for `lag > 1` the positions of the last
+/// `min(frames, lag) − 1` frames before the newest, oldest first (the newest is the strain stage's previous
+/// frame, stored once, by the front stage).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SignatureState {
+    frames: u64,
+    strain_area: f64,
+    area: f64,
+    older: Vec<Vec<Vec3>>,
+}
+
+impl SignatureStage {
+    /// The state to checkpoint (see [`SignatureState`]).
+    pub fn state(&self) -> SignatureState {
+        let lag = self.kernels.len() as u64;
+        let kept = if lag > 1 { self.frames.min(lag) } else { 0 };
+        // Frames f = frames − kept … frames − 2, each in slot f mod lag.
+        let older = (self.frames - kept..self.frames.saturating_sub(1))
+            .map(|f| self.ring[(f % lag.max(1)) as usize].clone())
+            .collect();
+        SignatureState { frames: self.frames, strain_area: self.strain_area, area: self.area, older }
+    }
+
+    /// Restores [`SignatureStage::state`] into a fresh stage; `newest` is the previous frame's positions (the
+    /// strain stage's), `None` before the first frame. Every position must have been checked to be `V`
+    /// finite points: the kernels are rebuilt by pushing the kept frames in order, exactly as they were.
+    pub fn restore(&mut self, s: SignatureState, newest: Option<&[Vec3]>) -> Result<(), String> {
+        let lag = self.kernels.len() as u64;
+        let kept = if lag > 1 { s.frames.min(lag) } else { 0 };
+        if newest.is_some() != (s.frames > 0) {
+            return Err("the signature's frame count and the previous frame disagree".into());
+        }
+        if s.older.len() as u64 != kept.saturating_sub(1) {
+            return Err(format!(
+                "{} kept frames where the signature lag needs {}",
+                s.older.len(),
+                kept.saturating_sub(1)
+            ));
+        }
+        if !(s.strain_area.is_finite() && s.area.is_finite() && s.strain_area >= 0.0 && s.area >= 0.0) {
+            return Err("the running mean strain is not finite".into());
+        }
+        if lag > 1 {
+            let n = self.kernels[0].triangle_count();
+            let (mut strain, mut areas) = (vec![0.0; n], vec![0.0; n]);
+            let frames = s.older.iter().map(Vec::as_slice).chain(newest);
+            for (f, p) in (s.frames - kept..s.frames).zip(frames) {
+                let slot = (f % lag) as usize;
+                self.kernels[slot].push(p, &mut strain, &mut areas);
+                self.ring[slot].clear();
+                self.ring[slot].extend_from_slice(p);
+            }
+        }
+        self.frames = s.frames;
+        self.strain_area = s.strain_area;
+        self.area = s.area;
+        Ok(())
+    }
+}
+
+/// The positions a [`SignatureState`] holds (to check them against the mesh before restoring).
+impl SignatureState {
+    /// Every kept frame's positions.
+    pub fn positions(&self) -> impl Iterator<Item = &[Vec3]> {
+        self.older.iter().map(Vec::as_slice)
     }
 }
 

@@ -40,7 +40,7 @@ fn live_view_switches_to_the_second_motion_within_a_few_key_frames() {
 #[test]
 fn paper_metric_live_view_switches_within_a_few_key_frames() {
     let mut config = demo_config();
-    config.metric = "paper".into();
+    config.metric = strainmatch::config::Metric::Paper;
     let result = run_demo(&config, &mut |_| {}).unwrap();
     let latency = result.switch_latency().expect("the live view switches to the second motion");
     assert!(latency <= 4, "switched after {latency} key frames");
@@ -56,7 +56,7 @@ fn library_similarity_is_higher_within_a_motion_than_between() {
 
 fn library_similarity_separates_motions(metric: &str) {
     let mut config = demo_config();
-    config.metric = metric.into();
+    config.metric = metric.parse().unwrap();
     let result = run_demo(&config, &mut |_| {}).unwrap();
     let r = &result.similarity;
     let (mut within, mut between) = (Vec::new(), Vec::new());

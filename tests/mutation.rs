@@ -147,6 +147,6 @@ fn mutated_checkpoints_never_panic() {
     let target = dir.path().join("mutated.state");
     fuzz("checkpoint", &original, 500, |b| {
         std::fs::write(&target, b).unwrap();
-        let _ = strainmatch::checkpoint::Checkpoint::load(&target, None);
+        let _ = strainmatch::checkpoint::CheckpointStore::load(&mut strainmatch::FileStore::new(&target));
     });
 }

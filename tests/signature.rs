@@ -136,7 +136,12 @@ fn a_rigid_motion_puts_all_the_mass_in_the_lowest_bin() {
         (0..5).map(|k| rigid(std::slice::from_ref(&rest), 0.3 * k as f64, [k as f64, 0.5, -1.0]).remove(0)).collect();
     for settings in [
         SignatureSettings::default(),
-        SignatureSettings { lag: 3, smoothing: 2, speed: "running".into(), ..Default::default() },
+        SignatureSettings {
+            lag: 3,
+            smoothing: 2,
+            speed: strainmatch::config::SignatureSpeed::Running,
+            ..Default::default()
+        },
     ] {
         for (k, s) in signature_sequence(&faces, &frames, &settings).iter().enumerate() {
             assert!((s[0] - 1.0).abs() < 1e-12, "frame {k}: {s:?}");
@@ -184,7 +189,7 @@ fn motion(kind: MotionKind, frames: usize, phase: f64) -> (Vec<[u32; 3]>, Vec<Ve
 #[test]
 fn rho_is_one_on_itself_and_a_moved_copy_and_symmetric() {
     let config = Config::default();
-    assert_eq!(config.metric, "signature");
+    assert_eq!(config.metric, strainmatch::config::Metric::Signature);
     let (faces, frames) = motion(MotionKind::BendMiddle, 30, 0.0);
     let moved = rigid(&frames, 1.1, [3.0, -1.0, 2.0]);
     let (f2, other) = motion(MotionKind::Twist, 24, 0.2);
@@ -214,7 +219,7 @@ fn rho_is_one_on_itself_and_a_moved_copy_and_symmetric() {
 fn the_paper_row_is_unchanged() {
     // preset=paper sets metric=paper, and its similarity is exactly the codebook + Smith-Waterman one.
     let config = Config::load(None, &["preset=paper".into()]).unwrap();
-    assert_eq!(config.metric, "paper");
+    assert_eq!(config.metric, strainmatch::config::Metric::Paper);
     let runs: Vec<_> = [(MotionKind::BendMiddle, 0.0), (MotionKind::BendMiddle, 0.3), (MotionKind::Twist, 0.0)]
         .iter()
         .enumerate()

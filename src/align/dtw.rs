@@ -250,6 +250,28 @@ impl LiveSubsequence {
         self.pushed
     }
 
+    /// Checks a restored alignment against a reference of `len` frames: lengths, no NaN cost, every path
+    /// start inside the live frames pushed and the reference (what a damaged checkpoint could break).
+    pub fn check(&self, len: usize) -> Result<(), String> {
+        if self.cost.len() != len + PAD || self.start.len() != len + PAD {
+            return Err(format!("an alignment of {} cells for a reference of {len} frames", self.cost.len()));
+        }
+        let valid = self.decay > 0.0 && self.decay <= 1.0 && self.background.is_finite() && self.weight.is_finite();
+        if !valid {
+            return Err("an alignment's decay or weights are not valid".into());
+        }
+        if self.cost.iter().any(|c| c.is_nan()) {
+            return Err("an alignment cost is not a number".into());
+        }
+        let bad_start = self.start[PAD..]
+            .iter()
+            .any(|&s| (s >> 32) as usize > self.pushed || (s & 0xffff_ffff) as usize >= len.max(1));
+        if bad_start {
+            return Err("an alignment path starts outside the frames seen".into());
+        }
+        Ok(())
+    }
+
     /// Takes the next live frame, given its distance to every reference frame (`distances[j]`), and
     /// returns the best match ending at it (`None` for an empty reference).
     pub fn push(&mut self, distances: &[f64]) -> Option<SubsequenceMatch> {

@@ -109,7 +109,7 @@ unsafe fn distances_avx2(data: &[u8], len: usize, signature: &[u8], sq: &mut [u3
 /// The per-frame matcher.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct FrameMatcher {
-    /// The references (not checkpointed: they come from the library file, see [`FrameMatcher::attach`]).
+    /// The references (not checkpointed: they come from the library file, see [`FrameMatcher::restore`]).
     #[serde(skip)]
     references: Arc<Vec<SignatureReference>>,
     states: Vec<LiveSubsequence>,
@@ -150,9 +150,36 @@ impl FrameMatcher {
         }
     }
 
-    /// Re-attaches the references after a checkpoint was loaded (they must be the same references).
-    pub fn attach(&mut self, references: Arc<Vec<SignatureReference>>) {
-        self.references = references;
+    /// Takes the alignments of `saved` (a checkpoint's, which holds no references) into this matcher, built
+    /// afresh from the library, after checking that they fit its references; the settings stay this
+    /// matcher's (the configuration digest binds them).
+    pub fn restore(&mut self, saved: FrameMatcher) -> Result<(), String> {
+        if saved.states.len() != self.references.len() {
+            return Err(format!(
+                "{} per-frame alignments for a library of {} references",
+                saved.states.len(),
+                self.references.len()
+            ));
+        }
+        for (state, r) in saved.states.iter().zip(self.references.iter()) {
+            state.check(r.len()).map_err(|e| format!("reference {}: {e}", r.name))?;
+            if state.pushed() as u64 != saved.pushed {
+                return Err(format!("reference {}: the alignment saw another number of frames", r.name));
+            }
+        }
+        if saved.last_best.is_some_and(|b| b >= self.references.len())
+            || saved.recent.len() > FRAME_RING
+            || saved.recent.len() as u64 > saved.pushed
+            || saved.recent.iter().zip(saved.recent.iter().skip(1)).any(|(a, b)| b <= a)
+        {
+            return Err("the per-frame matcher's recent frames or best reference are not valid".into());
+        }
+        self.states = saved.states;
+        self.since = saved.since;
+        self.last_best = saved.last_best;
+        self.recent = saved.recent;
+        self.pushed = saved.pushed;
+        Ok(())
     }
 
     /// Updates every reference's alignment with live frame `frame` (time `time`) of signature `signature`

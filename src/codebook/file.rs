@@ -144,10 +144,8 @@ pub const MAX_EXACT_NODES: usize = 16;
 /// ranges the configuration accepts, every float finite and within [`MAX_VALUE`], the PCA basis of unit
 /// rows, at least one reference, prototypes of bounded size. Names the first offending entry.
 fn validate_values(f: &CodebookFile) -> Result<(), String> {
+    // Named settings (`ged.method`, `settings.mode`, ...) are typed: an unknown name does not parse.
     let g = &f.ged;
-    if !["exact", "bipartite", "auto"].contains(&g.method.as_str()) {
-        return Err(format!("ged.method {:?} is not exact, bipartite or auto", g.method));
-    }
     if g.exact_max_nodes > MAX_EXACT_NODES {
         return Err(format!("ged.exact_max_nodes = {} is above {MAX_EXACT_NODES}", g.exact_max_nodes));
     }
@@ -160,9 +158,6 @@ fn validate_values(f: &CodebookFile) -> Result<(), String> {
     }
     if c.k == 0 || c.restarts == 0 {
         return Err(format!("settings.k = {} and settings.restarts = {} must be >= 1", c.k, c.restarts));
-    }
-    if !["library", "pairwise"].contains(&c.mode.as_str()) {
-        return Err(format!("settings.mode {:?} is not library or pairwise", c.mode));
     }
     if f.references.is_empty() {
         return Err("no references: a library needs at least one reference sequence to match against".into());
