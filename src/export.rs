@@ -1,6 +1,6 @@
 //! Files a batch job's results are written to: the `segment` command's dumps (strain, labels and ST mask as
 //! NPY, the space-time picture, coloured PLY frames, key-frame graphs as DOT) and similarity matrices as
-//! CSV. It also holds the live view's text: what a person watching a stream sees.
+//! CSV. (What a person watching a live stream sees is [`crate::live_view`].)
 //!
 //! This module owns output formats chosen by the user; it computes nothing (the results come from
 //! [`crate::batch`]) and never writes the event log (that is [`crate::sinks`]).
@@ -10,7 +10,6 @@ use std::path::{Path, PathBuf};
 
 use crate::batch::SequenceRun;
 use crate::config::Config;
-use crate::events::Event;
 use crate::io::ReadError;
 use crate::render;
 use crate::sources::replay::ReplaySource;
@@ -42,6 +41,8 @@ fn io(path: &Path) -> impl FnOnce(std::io::Error) -> ExportError + '_ {
 pub struct SegmentOutputs {
     /// Excess strain, frames × triangles, f64 NPY.
     pub strain: Option<PathBuf>,
+    /// Strain signatures (`[signature]`), frames × bins, f64 NPY.
+    pub signature: Option<PathBuf>,
     /// Labels (1 = deformed), u8 NPY.
     pub labels: Option<PathBuf>,
     /// The ST mask, u8 NPY.
@@ -73,6 +74,10 @@ impl SegmentOutputs {
             let flat: Vec<f64> = run.strain.iter().flatten().copied().collect();
             crate::io::npy::write_npy_f64(p, rows, n, &flat).map_err(io(p))?;
         }
+        if let Some(p) = &self.signature {
+            let flat: Vec<f64> = run.signatures.iter().flatten().copied().collect();
+            crate::io::npy::write_npy_f64(p, rows, config.signature.bins, &flat).map_err(io(p))?;
+        }
         let as_u8 = |m: &[Vec<bool>]| -> Vec<u8> { m.iter().flatten().map(|&b| b as u8).collect() };
         if let Some(p) = &self.labels {
             crate::io::npy::write_npy_u8(p, rows, n, &as_u8(&run.labels)).map_err(io(p))?;
@@ -81,7 +86,13 @@ impl SegmentOutputs {
             crate::io::npy::write_npy_u8(p, rows, n, &as_u8(&run.st)).map_err(io(p))?;
         }
         if let Some(p) = &self.image {
-            render::space_time_image(&run.labels, &run.st, &run.segment_boxes(), 1200).write_png(p).map_err(io(p))?;
+            // The name a user sees for this recording elsewhere (`library build`, `similarity`).
+            let name = crate::names::resolve_paths(&[seq.to_path_buf()])
+                .ok()
+                .and_then(|v| v.into_iter().next())
+                .map_or_else(|| run.name.clone(), |n| n.name);
+            let title = format!("{name}: {rows} frames x {n} triangles, {} key frames", run.key_frames().len());
+            run.figure(&title).write_png(p).map_err(io(p))?;
         }
         if let Some(dir) = &self.ply_dir {
             write_coloured_plys(seq, dir, config, run)?;
@@ -161,50 +172,4 @@ pub fn matrix_csv(names: &[String], m: &[Vec<f64>]) -> String {
         out.push('\n');
     }
     out
-}
-
-/// What the live view shows, one line per event worth a person's attention: the best reference after each
-/// match (marked `▶` when the class changes, with the one it switched from), errors, gaps and the summary.
-#[derive(Debug, Default)]
-pub struct LiveView {
-    current: Option<String>,
-}
-
-impl LiveView {
-    /// The lines `event` adds to the view.
-    pub fn lines(&mut self, event: &Event) -> Vec<String> {
-        match event {
-            Event::Match { frame, time, best, .. } => {
-                let Some(top) = best.first() else { return Vec::new() };
-                let others: Vec<String> =
-                    best.iter().skip(1).map(|b| format!("{} {:.0}%", b.reference, 100.0 * b.rho)).collect();
-                // A change of class (the name up to its first '/') is what a person watches for.
-                let class = |n: &str| n.split('/').next().unwrap_or(n).to_string();
-                let changed = self.current.as_deref().map(class) != Some(class(&top.reference));
-                let marker = if changed { "▶" } else { " " };
-                let mut out = vec![format!(
-                    "{marker} t={time:7.2}s frame {frame:>6}  {:<28} ρ {:>5.1}%  δ {:>7.3}   {}",
-                    top.reference,
-                    100.0 * top.rho,
-                    top.delta,
-                    others.join(", ")
-                )];
-                if changed {
-                    if let Some(old) = &self.current {
-                        out.push(format!("  (switched from {old})"));
-                    }
-                    self.current = Some(top.reference.clone());
-                }
-                out
-            }
-            Event::FrameError { origin, message } => vec![format!("! {origin}: {message}")],
-            Event::Gap { after_number, missing } => {
-                vec![format!("! gap after frame file {after_number}: {} missing", missing.len())]
-            }
-            Event::Summary { frames, key_frames, errors, .. } => {
-                vec![format!("done: {frames} frames, {key_frames} key frames, {errors} errors")]
-            }
-            _ => Vec::new(),
-        }
-    }
 }

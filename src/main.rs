@@ -21,8 +21,10 @@ use strainmatch::codebook::Codebook;
 use strainmatch::config::Config;
 use strainmatch::events::Event;
 use strainmatch::export::{SegmentOutputs, matrix_csv};
+use strainmatch::live_view::{self, Console, LiveView};
 use strainmatch::pipeline::PostStage;
 use strainmatch::render;
+use strainmatch::report::{self, FrameTally, Outcome};
 use strainmatch::runtime::live::{self, Start, Stream};
 use strainmatch::sinks::{Inspect, JsonLines, Sink};
 use strainmatch::sources::replay::ReplaySource;
@@ -30,17 +32,25 @@ use strainmatch::sources::watch::WatchSource;
 use strainmatch::sources::{FrameSource, SourceItem, SystemClock};
 use strainmatch::synth::{MotionKind, MotionParams, generate};
 
+/// Version and the commit it was built from (build.rs; "unknown commit" outside a git checkout).
+const VERSION: &str = env!("STRAINMATCH_VERSION");
+
 #[derive(Parser)]
 #[command(
     name = "strainmatch",
-    version,
+    version = VERSION,
+    after_long_help = report::EXIT_CODES_HELP,
     about = "Tell, live, which known motions an animated triangle mesh is performing."
 )]
 #[command(long_about = "Tell, live, which known motions an animated triangle mesh is performing.\n\n\
     Implements Luo, Cordier & Seo, \"Similarity of Deforming Meshes Based on Spatio-temporal Segmentation\" \
     (3DOR 2014) as a streaming processor: per-triangle strain, deformed/rigid labels, spatio-temporal \
     segments, key-frame graphs, a codebook of graph labels and Smith-Waterman matching.\n\n\
-    Logging: set RUST_LOG (e.g. RUST_LOG=strainmatch=debug).")]
+    Every command that writes a result takes -o/--out FILE for its main one (for segment, watch and replay: \
+    the events, which go to stdout without it); frame warnings and logs go to stderr.\n\n\
+    Logging: set RUST_LOG (e.g. RUST_LOG=strainmatch=debug). The method and its departures from the paper: \
+    docs/method.md in the source repository. Man page: `strainmatch man > strainmatch.1`; shell completions: \
+    `strainmatch completions bash` (or zsh, fish, elvish, powershell).")]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -49,7 +59,7 @@ struct Cli {
 /// Options every command takes.
 #[derive(Args, Clone, Default)]
 struct ConfigArgs {
-    /// TOML configuration file (every key is documented in config/default.toml).
+    /// TOML configuration file (`strainmatch config` prints every key with its default and what it does).
     #[arg(long, value_name = "FILE", global = true)]
     config: Option<PathBuf>,
     /// Override one key, e.g. --set segments.max_lag=unlimited (repeatable).
@@ -98,14 +108,29 @@ enum Command {
     Synth(SynthCommand),
     /// Retrieval quality over ROOT/CLASS/SEQUENCE: NN accuracy, mAP, within/between-class similarity.
     Eval(eval_cmd::EvalArgs),
-    /// Print the effective configuration (defaults, preset, --config file, --set) as TOML.
-    Config(ConfigArgs),
+    /// Print a shell completion script (bash, zsh, fish, elvish, powershell) to stdout.
+    Completions {
+        /// The shell.
+        shell: clap_complete::Shell,
+    },
+    /// Print the man page (roff) to stdout: `strainmatch man > strainmatch.1`.
+    Man,
+    /// Print the configuration. Without --config or --set: every key with its default and what it does
+    /// (the documented defaults file). With them: the effective configuration (defaults, preset, file,
+    /// --set) as TOML, ready for --config.
+    Config(ConfigCmdArgs),
+}
+
+#[derive(Args)]
+struct ConfigCmdArgs {
+    #[command(flatten)]
+    config: ConfigArgs,
 }
 
 #[derive(Args)]
 struct DemoArgs {
     /// Output folder for the events, the library, the heat map and the space-time picture.
-    #[arg(long, default_value = "strainmatch-demo")]
+    #[arg(short, long, default_value = "strainmatch-demo")]
     out: PathBuf,
     /// No live view on the terminal.
     #[arg(long, short)]
@@ -124,13 +149,19 @@ enum LibraryCommand {
 
 #[derive(Args, Clone)]
 struct LibraryBuildArgs {
-    /// Reference recordings (directories of frames, .pc2 files, or glTF animations FILE.gltf#ANIMATION);
-    /// names come from the folder or file names.
-    #[arg(required = true)]
-    seqs: Vec<PathBuf>,
+    /// Reference recordings (directories of frames, .pc2 files, or glTF animations FILE.gltf#ANIMATION),
+    /// each PATH or NAME=PATH. A default name
+    /// is the folder or file name, with its parent folders when that name is generic (OBJ, frames, ...) or
+    /// given twice; two references with one name are an error.
+    #[arg(required = true, value_name = "[NAME=]SEQ")]
+    seqs: Vec<String>,
     /// Where to write the library (JSON).
     #[arg(short, long)]
     out: PathBuf,
+    /// Skip recordings that cannot be read and use those with rejected frames without them (they are
+    /// listed, and the exit code is 3); without it, any such recording stops the command.
+    #[arg(long)]
+    keep_going: bool,
     #[command(flatten)]
     config: ConfigArgs,
     #[command(flatten)]
@@ -141,16 +172,23 @@ struct LibraryBuildArgs {
 struct LibraryShowArgs {
     /// A library written by `library build`.
     library: PathBuf,
+    #[command(flatten)]
+    config: ConfigArgs,
 }
 
 #[derive(Args, Clone)]
 struct SimilarityArgs {
-    /// Recordings to compare.
-    #[arg(required = true)]
-    seqs: Vec<PathBuf>,
-    /// `library` (one codebook over all) or `pairwise` (one per pair); overrides codebook.mode.
-    #[arg(long)]
+    /// Recordings to compare, each PATH or NAME=PATH (names as in `library build`).
+    #[arg(required = true, value_name = "[NAME=]SEQ")]
+    seqs: Vec<String>,
+    /// `library` (one codebook over all) or `pairwise` (one per pair); overrides codebook.mode
+    /// [default: codebook.mode, which is library].
+    #[arg(long, value_parser = ["library", "pairwise"])]
     mode: Option<String>,
+    /// Skip recordings that cannot be read and use those with rejected frames without them (listed; exit
+    /// code 3).
+    #[arg(long)]
+    keep_going: bool,
     /// Write the matrix as CSV (stdout gets a table otherwise).
     #[arg(short, long, value_name = "matrix.csv")]
     out: Option<PathBuf>,
@@ -173,8 +211,11 @@ struct LiveCommon {
     #[arg(long, short)]
     library: Option<PathBuf>,
     /// Write events here instead of stdout (with --state, needed for an exact continuation of the log).
-    #[arg(long, value_name = "FILE")]
+    #[arg(long, short = 'o', visible_alias = "out", value_name = "FILE")]
     events: Option<PathBuf>,
+    /// No live view (on by default when stdout or stderr is a terminal). Frame warnings are still shown.
+    #[arg(long, short)]
+    quiet: bool,
     /// Save the whole pipeline state here every checkpoint.every frames and at shutdown; if the file
     /// exists, resume after the last input it holds and continue the event log exactly.
     #[arg(long, value_name = "FILE")]
@@ -219,11 +260,14 @@ struct SegmentArgs {
     /// .gltf/.glb animation (FILE.gltf#ANIMATION or --animation; sampled at input.fps).
     seq: PathBuf,
     /// Write events here instead of stdout.
-    #[arg(long, value_name = "FILE")]
+    #[arg(long, short = 'o', visible_alias = "out", value_name = "FILE")]
     events: Option<PathBuf>,
     /// Excess strain, frames × triangles, f64 NPY.
     #[arg(long, value_name = "F.npy")]
     dump_strain: Option<PathBuf>,
+    /// Strain signatures (`[signature]`), frames × bins, f64 NPY.
+    #[arg(long, value_name = "F.npy")]
+    dump_signature: Option<PathBuf>,
     /// Labels (1 = deformed), frames × triangles, u8 NPY.
     #[arg(long, value_name = "F.npy")]
     dump_labels: Option<PathBuf>,
@@ -231,7 +275,7 @@ struct SegmentArgs {
     #[arg(long, value_name = "F.npy")]
     dump_st: Option<PathBuf>,
     /// The space-time picture (time → right, triangles ↓; red deformed, blue rigid, pink segmented,
-    /// grey noise, yellow segment rectangles).
+    /// grey noise, yellow segment rectangles), with a title, frame and time ticks and a legend.
     #[arg(long, value_name = "F.png")]
     image: Option<PathBuf>,
     /// Write each key-frame graph as Graphviz DOT into this directory.
@@ -275,9 +319,14 @@ struct SynthSkinArgs {
     /// built-in table of common names.
     #[arg(long, value_name = "FILE")]
     map: Option<PathBuf>,
-    /// Output directory.
+    /// Output directory (created). With obj, refused if it holds anything, unless --force; with pc2, the
+    /// cache joins any others there, and only its own NAME.pc2 and NAME.obj must be new (or --force).
     #[arg(short, long)]
     out: PathBuf,
+    /// Write into a non-empty output directory, removing the recordings already in it first (pc2: replace
+    /// NAME.pc2 and NAME.obj).
+    #[arg(long)]
+    force: bool,
     /// Keep every K-th BVH frame.
     #[arg(long, default_value_t = 1)]
     every: usize,
@@ -293,9 +342,12 @@ struct SynthInterpolateArgs {
     /// Key poses in order (OBJ or PLY, same connectivity).
     #[arg(required = true)]
     poses: Vec<PathBuf>,
-    /// Output directory.
+    /// Output directory (created; refused if it holds anything, unless --force).
     #[arg(short, long)]
     out: PathBuf,
+    /// Write into a non-empty output directory, removing the recordings already in it first.
+    #[arg(long)]
+    force: bool,
     /// Frames from one key pose to the next.
     #[arg(long, default_value_t = 10)]
     frames_per_pose: usize,
@@ -304,14 +356,20 @@ struct SynthInterpolateArgs {
 }
 
 #[derive(Args)]
+#[command(allow_negative_numbers = true)]
 struct SynthMotionArgs {
     /// bend-middle (the paper's cylinder bending in the middle), bend-two (upper part, then lower part),
-    /// rigid (rotation + translation only), twist (a square bar twisting).
-    #[arg(value_parser = parse_motion)]
+    /// bend-both (two places at once, like a hip and a knee), rigid (rotation + translation only), twist (a
+    /// square bar twisting).
+    #[arg(value_parser = MotionKind::from_name)]
     kind: MotionKind,
-    /// Output directory (created); frames are written as 0000.obj, 0001.obj, ...
+    /// Output directory (created; refused if it holds anything, unless --force); frames are written as
+    /// 0000.obj, 0001.obj, ...
     #[arg(short, long)]
     out: PathBuf,
+    /// Write into a non-empty output directory, removing the recordings already in it first.
+    #[arg(long)]
+    force: bool,
     /// Vertices around the tube.
     #[arg(long, default_value_t = MotionParams::default().around)]
     around: usize,
@@ -327,8 +385,8 @@ struct SynthMotionArgs {
     /// Start phase, a fraction of a cycle.
     #[arg(long, default_value_t = MotionParams::default().phase)]
     phase: f64,
-    /// Vertex noise, a fraction of the bounding-box diagonal.
-    #[arg(long, default_value_t = MotionParams::default().noise)]
+    /// Vertex noise, a fraction of the bounding-box diagonal (at least 0).
+    #[arg(long, default_value_t = MotionParams::default().noise, value_parser = non_negative)]
     noise: f64,
     /// Noise seed.
     #[arg(long, default_value_t = MotionParams::default().seed)]
@@ -340,11 +398,12 @@ struct SynthMotionArgs {
     config: ConfigArgs,
 }
 
-fn parse_motion(s: &str) -> Result<MotionKind, String> {
-    MotionKind::ALL.into_iter().find(|k| k.name() == s).ok_or_else(|| {
-        let names: Vec<&str> = MotionKind::ALL.iter().map(|k| k.name()).collect();
-        format!("unknown motion {s:?}; one of {}", names.join(", "))
-    })
+fn non_negative(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v >= 0.0 && v.is_finite() => Ok(v),
+        Ok(v) => Err(format!("{v} is negative or not finite; give a number of at least 0")),
+        Err(e) => Err(format!("{s:?} is not a number ({e})")),
+    }
 }
 
 /// Writes `events` as a new JSON Lines log at `path` (stdout without one).
@@ -368,7 +427,7 @@ fn progress_bar(total: u64, what: &str) -> ProgressBar {
     bar
 }
 
-fn cmd_segment(args: SegmentArgs) -> Result<()> {
+fn cmd_segment(args: SegmentArgs) -> Result<Outcome> {
     let config = args.config.load()?;
     let outputs = SegmentOutputs {
         strain: args.dump_strain,
@@ -378,6 +437,7 @@ fn cmd_segment(args: SegmentArgs) -> Result<()> {
         ply_dir: args.ply_dir,
         dot_dir: args.dot_dir,
         gltf: args.gltf_out,
+        signature: args.dump_signature,
     };
     let post = match &args.library {
         Some(p) => Some(PostStage::with_codebook(Arc::new(Codebook::load(p)?), &config)?),
@@ -390,10 +450,16 @@ fn cmd_segment(args: SegmentArgs) -> Result<()> {
             bar.set_position(done);
         })?;
     bar.finish_and_clear();
+    let mut tally = FrameTally::new(config.input.on_error);
+    for e in &run.events {
+        if let Some(warning) = tally.observe(e) {
+            eprintln!("{warning}");
+        }
+    }
     write_events(args.events.as_deref(), run.events.iter().cloned())?;
     outputs.write(&args.seq, &config, &run)?;
     tracing::info!(sequence = %run.name, frames = run.frames.len(), key_frames = run.key_frames().len(), "segmented");
-    Ok(())
+    Ok(tally.outcome())
 }
 
 fn cmd_synth(cmd: SynthCommand) -> Result<()> {
@@ -414,6 +480,7 @@ fn cmd_synth(cmd: SynthCommand) -> Result<()> {
             if params.frames == 0 {
                 bail!("--frames must be at least 1");
             }
+            prepare_out(&a.out, a.force)?;
             let seq = generate(a.kind, &params);
             write_obj_frames(&a.out, &seq.faces, &seq.frames)?;
             eprintln!(
@@ -441,10 +508,15 @@ fn cmd_synth(cmd: SynthCommand) -> Result<()> {
                 _ => strainmatch::motion::skin::skin_sequence(&bvh, mesh, a.every)?,
             };
             match a.format.as_str() {
-                "obj" => write_obj_frames(&a.out, &seq.faces, &seq.frames)?,
+                "obj" => {
+                    prepare_out(&a.out, a.force)?;
+                    write_obj_frames(&a.out, &seq.faces, &seq.frames)?
+                }
                 "pc2" => {
-                    fs::create_dir_all(&a.out)?;
+                    // A point cache is one recording among others: only its own two files must be new.
                     let name = strainmatch::batch::sequence_name(&a.bvh);
+                    let files = [format!("{name}.obj"), format!("{name}.pc2")];
+                    strainmatch::outdir::prepare_files(&a.out, &[&files[0], &files[1]], a.force)?;
                     let mut w = BufWriter::new(fs::File::create(a.out.join(format!("{name}.obj")))?);
                     strainmatch::io::write_obj(&mut w, &seq.frames[0], &seq.faces)?;
                     w.flush()?;
@@ -480,11 +552,21 @@ fn cmd_synth(cmd: SynthCommand) -> Result<()> {
                 poses.push(m.positions);
             }
             let frames = strainmatch::motion::interpolate::interpolate_poses(&poses, a.frames_per_pose)?;
+            prepare_out(&a.out, a.force)?;
             write_obj_frames(&a.out, faces.as_deref().unwrap_or_default(), &frames)?;
             eprintln!("wrote {} frames to {}", frames.len(), a.out.display());
             Ok(())
         }
     }
+}
+
+/// Creates `dir` or checks that it may be written ([`strainmatch::outdir`]); says what --force removed.
+fn prepare_out(dir: &Path, force: bool) -> Result<()> {
+    let removed = strainmatch::outdir::prepare(dir, force)?;
+    if !removed.is_empty() {
+        eprintln!("--force: removed {} recording file(s) from {}", removed.len(), dir.display());
+    }
+    Ok(())
 }
 
 /// A BVH retargeted onto the skinned glTF character `mesh` (joint names, optional map file).
@@ -531,68 +613,58 @@ fn write_obj_frames(dir: &Path, faces: &[[u32; 3]], frames: &[Vec<strainmatch::m
         .with_context(|| format!("writing frames to {}", dir.display()))
 }
 
-/// The live view on stderr (when enabled).
-struct LiveView {
-    view: strainmatch::export::LiveView,
-    enabled: bool,
-}
-
-impl LiveView {
-    fn new(enabled: bool) -> Self {
-        Self { view: Default::default(), enabled }
-    }
-
-    fn show(&mut self, event: &Event) {
-        if self.enabled {
-            self.view.lines(event).iter().for_each(|l| eprintln!("{l}"));
-        }
-    }
-}
-
 fn stderr_is_terminal() -> bool {
     use std::io::IsTerminal;
     std::io::stderr().is_terminal()
 }
 
-fn cmd_demo(args: DemoArgs) -> Result<()> {
+fn stdout_is_terminal() -> bool {
+    use std::io::IsTerminal;
+    std::io::stdout().is_terminal()
+}
+
+fn cmd_demo(args: DemoArgs) -> Result<Outcome> {
     let mut sets: Vec<String> = strainmatch::demo::DEMO_OVERRIDES.iter().map(|s| s.to_string()).collect();
     sets.extend(args.config.sets());
     let config = Config::load(args.config.config.as_deref(), &sets)?;
     let out = &args.out;
     fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    let mut view = LiveView::new(!args.quiet);
+    // The demo's view is its output: on stdout, no status line (the stream is fast). Matches come every
+    // frame with the signature metric, so it shows a line per change of the best reference, as `watch` does.
+    let view = (!args.quiet).then(|| (LiveView::new(false), live_view::ViewTarget::Stdout));
+    let mut console = Console::new(view, false, FrameTally::new(config.input.on_error));
     if !args.quiet {
-        eprintln!(
+        println!(
             "strainmatch demo: a library of 3 motions × 4 variants (bend in the middle, bend at two places, twist"
         );
-        eprintln!(
-            "at the end), then a live stream: bend-middle for 2 cycles, then twist. Best reference per key frame:"
+        println!(
+            "at the end), then a live stream: bend-middle for 2 cycles, then twist. Best reference when it changes:"
         );
     }
-    let result = strainmatch::demo::run_demo(&config, &mut |e| view.show(e))?;
+    let result = strainmatch::demo::run_demo(&config, &mut |e| console.event(e))?;
+    let outcome = console.finish();
     write_events(Some(&out.join("events.jsonl")), result.live_events.iter().cloned())?;
     result.codebook.save(out.join("library.json"))?;
     let r = &result.similarity;
     render::heat_map(&r.names, &r.rho, None).write_png(&out.join("similarity.png"))?;
     fs::write(out.join("similarity.csv"), matrix_csv(&r.names, &r.rho))?;
     let live = &result.live_run;
-    render::space_time_image(&live.labels, &live.st, &live.segment_boxes(), 1200)
-        .write_png(&out.join("space_time.png"))?;
+    live.figure("demo live stream: bend-middle, then twist").write_png(&out.join("space_time.png"))?;
     let latency = result.switch_latency();
-    eprintln!(
+    println!(
         "\nthe motion changed at frame {}; the live view switched to {} {}.",
         result.change_frame,
         result.live_classes.1,
-        match latency {
-            Some(k) => format!("after {k} key frame(s)"),
-            None => "not at all".into(),
+        match (latency, result.switch_frames()) {
+            (Some(k), Some(f)) => format!("after {f} frame(s), {k} match event(s)"),
+            _ => "not at all".into(),
         }
     );
-    eprintln!(
+    println!(
         "wrote events.jsonl, library.json, similarity.png, similarity.csv and space_time.png to {}",
         out.display()
     );
-    Ok(())
+    Ok(outcome)
 }
 
 /// Runs `cmd(args)` on the cluster that `cluster` describes (docs/scaling.md): every worker runs the
@@ -624,16 +696,23 @@ where
     first.context("the cluster ran no worker")
 }
 
-fn segment_with_progress(seqs: &[PathBuf], config: &Config) -> Result<Vec<strainmatch::batch::SequenceRun>> {
-    let bar = progress_bar(seqs.len() as u64, "segment");
-    let runs = strainmatch::batch::segment_all(seqs, config, &|done, _| bar.set_position(done as u64))?;
+/// [`report::segment_named`] with a progress bar and the warnings on stderr.
+fn segment_named(
+    args: &[String],
+    config: &Config,
+    keep_going: bool,
+) -> Result<(Vec<strainmatch::batch::SequenceRun>, Outcome)> {
+    let bar = progress_bar(args.len() as u64, "segment");
+    let result = report::segment_named(args, config, keep_going, &|done, _| bar.set_position(done as u64), &mut |w| {
+        bar.suspend(|| eprintln!("{w}"))
+    });
     bar.finish_and_clear();
-    Ok(runs)
+    Ok(result?)
 }
 
-fn cmd_library_build(args: LibraryBuildArgs) -> Result<()> {
+fn cmd_library_build(args: LibraryBuildArgs) -> Result<Outcome> {
     let config = args.config.load()?;
-    let runs = segment_with_progress(&args.seqs, &config)?;
+    let (runs, outcome) = segment_named(&args.seqs, &config, args.keep_going)?;
     let bar = progress_bar(0, "embed");
     let progress = |done: usize, total: usize| {
         bar.set_length(total as u64);
@@ -642,7 +721,7 @@ fn cmd_library_build(args: LibraryBuildArgs) -> Result<()> {
     let codebook = strainmatch::batch::build_codebook(&runs, &config, Some(&progress))?;
     bar.finish_and_clear();
     if !strainmatch::cluster::is_root() {
-        return Ok(()); // in a cluster, worker 0 of process 0 writes
+        return Ok(outcome); // in a cluster, worker 0 of process 0 writes
     }
     codebook.save(&args.out).with_context(|| format!("writing {}", args.out.display()))?;
     let t = &codebook.training;
@@ -655,10 +734,11 @@ fn cmd_library_build(args: LibraryBuildArgs) -> Result<()> {
         codebook.k(),
         codebook.pca.components()
     );
-    Ok(())
+    Ok(outcome)
 }
 
 fn cmd_library_show(args: LibraryShowArgs) -> Result<()> {
+    args.config.load()?;
     let cb = strainmatch::codebook::Codebook::load(&args.library)?;
     let mut out = std::io::stdout().lock();
     writeln!(out, "library {}", args.library.display())?;
@@ -690,16 +770,16 @@ fn cmd_library_show(args: LibraryShowArgs) -> Result<()> {
     Ok(())
 }
 
-fn cmd_similarity(args: SimilarityArgs) -> Result<()> {
+fn cmd_similarity(args: SimilarityArgs) -> Result<Outcome> {
     let mut sets = args.config.sets();
     if let Some(m) = &args.mode {
         sets.push(format!("codebook.mode={m}"));
     }
     let config = Config::load(args.config.config.as_deref(), &sets)?;
-    let runs = segment_with_progress(&args.seqs, &config)?;
+    let (runs, outcome) = segment_named(&args.seqs, &config, args.keep_going)?;
     let report = strainmatch::batch::similarity(&runs, &config)?;
     if !strainmatch::cluster::is_root() {
-        return Ok(()); // in a cluster, worker 0 of process 0 writes
+        return Ok(outcome); // in a cluster, worker 0 of process 0 writes
     }
     match &args.out {
         Some(p) => {
@@ -730,7 +810,7 @@ fn cmd_similarity(args: SimilarityArgs) -> Result<()> {
     if let Some(p) = &args.explain {
         fs::write(p, serde_json::to_string_pretty(&report)?).with_context(|| format!("writing {}", p.display()))?;
     }
-    Ok(())
+    Ok(outcome)
 }
 
 /// The library of `--library` with its file's fingerprint (checkpoints remember which library they used).
@@ -758,7 +838,7 @@ fn run_live(
     config: &Config,
     stop_reading_on_shutdown: bool,
     open: impl FnOnce(Option<u64>, Arc<AtomicBool>) -> Result<Box<dyn FrameSource>>,
-) -> Result<()> {
+) -> Result<Outcome> {
     if config.labels.sigma == strainmatch::config::SigmaPolicy::Global {
         return Err(strainmatch::labels::LabelError::GlobalNeedsSequence.into());
     }
@@ -778,11 +858,20 @@ fn run_live(
             "{}: this stream already ended; nothing to resume (--restart runs it again)",
             args.state.as_deref().unwrap_or(Path::new("")).display()
         );
-        return Ok(());
+        return Ok(Outcome::clean());
     }
     let mut source = open(start.resume_after(), shutdown.clone())?;
-    let mut view = LiveView::new(args.events.is_some() && stderr_is_terminal());
-    let mut sink = Inspect::new(JsonLines::new(args.events.as_deref()), |e: &Event| view.show(e));
+    // The live view: on by default on a terminal. Its status line counts frames, so the chain emits frame
+    // events for it; they go into the log only when events.frames asks for them.
+    let target = live_view::view_target(args.quiet, args.events.is_none(), stdout_is_terminal(), stderr_is_terminal());
+    stream.frame_events = target.is_some();
+    let mut console =
+        Console::new(target.map(|t| (LiveView::new(false), t)), true, FrameTally::new(config.input.on_error));
+    let log_frames = config.events.frames;
+    let mut sink = Inspect::new(JsonLines::new(args.events.as_deref()), |e: &Event| {
+        console.event(e);
+        log_frames || !matches!(e, Event::Frame { .. })
+    });
     let flag = shutdown.clone();
     let items = std::iter::from_fn(move || {
         // A watch source drains what is complete and ends by itself on shutdown; a replay stops reading.
@@ -797,10 +886,11 @@ fn run_live(
     for message in &outcome.untaken {
         eprintln!("strainmatch: {message}");
     }
-    Ok(())
+    drop(sink);
+    Ok(console.finish())
 }
 
-fn cmd_watch(args: LiveArgs) -> Result<()> {
+fn cmd_watch(args: LiveArgs) -> Result<Outcome> {
     let config = args.config.load()?;
     run_live(&args.dir, &args.live, &config, false, |resume_after, shutdown| {
         let source = WatchSource::start(&args.dir, &config.input, &config.watch, shutdown, resume_after)?;
@@ -809,7 +899,7 @@ fn cmd_watch(args: LiveArgs) -> Result<()> {
     })
 }
 
-fn cmd_replay(args: ReplayArgs) -> Result<()> {
+fn cmd_replay(args: ReplayArgs) -> Result<Outcome> {
     let config = args.config.load()?;
     run_live(&args.seq, &args.live, &config, true, |resume_after, _| {
         let mut source = ReplaySource::open(&args.seq, &config.input, resume_after)?;
@@ -818,11 +908,6 @@ fn cmd_replay(args: ReplayArgs) -> Result<()> {
         }
         Ok(Box::new(source))
     })
-}
-
-fn cmd_config(args: ConfigArgs) -> Result<()> {
-    print!("{}", args.load()?.to_toml());
-    Ok(())
 }
 
 fn is_broken_pipe(e: &anyhow::Error) -> bool {
@@ -836,25 +921,62 @@ fn main() {
                 .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
         )
         .with_writer(std::io::stderr)
+        .with_ansi(stderr_is_terminal())
         .init();
     let cli = Cli::parse();
+    let clean = |r: Result<()>| r.map(|()| Outcome::clean());
     let result = match cli.command {
         Command::Demo(a) => cmd_demo(a),
         Command::Segment(a) => cmd_segment(a),
         Command::Library(LibraryCommand::Build(a)) => on_cluster(&a.cluster.clone(), a, cmd_library_build),
-        Command::Library(LibraryCommand::Show(a)) => cmd_library_show(a),
+        Command::Library(LibraryCommand::Show(a)) => clean(cmd_library_show(a)),
         Command::Similarity(a) => on_cluster(&a.cluster.clone(), a, cmd_similarity),
         Command::Watch(a) => cmd_watch(a),
         Command::Replay(a) => cmd_replay(a),
-        Command::Synth(c) => cmd_synth(c),
+        Command::Synth(c) => clean(cmd_synth(c)),
         Command::Eval(a) => on_cluster(&a.cluster.clone(), a, eval_cmd::run),
-        Command::Config(a) => cmd_config(a),
+        Command::Completions { shell } => clean(print_completions(shell)),
+        Command::Man => clean(print_man_page()),
+        Command::Config(a) => clean(print_config(&a.config)),
     };
-    if let Err(e) = result {
-        if is_broken_pipe(&e) {
-            std::process::exit(0);
+    match result {
+        Ok(outcome) => {
+            for line in outcome.closing_lines() {
+                eprintln!("{line}");
+            }
+            std::process::exit(outcome.exit_code());
         }
-        eprintln!("error: {e:#}");
-        std::process::exit(1);
+        Err(e) if is_broken_pipe(&e) => std::process::exit(report::EXIT_OK),
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            std::process::exit(report::EXIT_FAILED);
+        }
     }
+}
+
+fn print_completions(shell: clap_complete::Shell) -> Result<()> {
+    use clap::CommandFactory;
+    clap_complete::generate(shell, &mut Cli::command(), "strainmatch", &mut std::io::stdout().lock());
+    Ok(())
+}
+
+/// The documented defaults file, built into the binary so that an installed `strainmatch` can show it.
+const DEFAULT_CONFIG: &str = include_str!("../config/default.toml");
+
+fn print_config(args: &ConfigArgs) -> Result<()> {
+    let config = args.load()?;
+    let mut out = std::io::stdout().lock();
+    if args.config.is_none() && args.sets().is_empty() {
+        out.write_all(DEFAULT_CONFIG.as_bytes())?;
+    } else {
+        writeln!(out, "# strainmatch: the effective configuration (defaults, preset, --config file, --set).")?;
+        out.write_all(toml::to_string(&config)?.as_bytes())?;
+    }
+    Ok(())
+}
+
+fn print_man_page() -> Result<()> {
+    use clap::CommandFactory;
+    clap_mangen::Man::new(Cli::command()).render(&mut std::io::stdout().lock())?;
+    Ok(())
 }

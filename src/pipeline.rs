@@ -21,6 +21,7 @@ use std::thread::Scope;
 use crossbeam_channel::{Receiver, bounded};
 use serde::{Deserialize, Serialize};
 
+use crate::align::frame_match::FrameMatcher;
 use crate::align::live::{LiveMatcher, LiveReference};
 use crate::align::{AlignError, Scoring, Symbol};
 use crate::codebook::{Codebook, ReferenceSequence};
@@ -32,6 +33,7 @@ use crate::labels::{LabelError, LabelFrame, Labeler};
 use crate::math::Vec3;
 use crate::mesh::{Frame, FrameError, Topology};
 use crate::segment::Segmenter;
+use crate::signature::{SignatureStage, SignatureState};
 use crate::sources::{SourceError, SourceItem};
 use crate::strain::{StrainFrame, StrainStage};
 
@@ -666,6 +668,8 @@ pub enum PipelineError {
 pub struct FrontStage {
     topology: Topology,
     strain: StrainStage,
+    /// The strain signature of each frame (issue 10), next to the strain.
+    signature: SignatureStage,
     on_error: OnError,
     /// Resampling to `resample.fps`, when on; after the checks, before strain.
     resampler: Option<Resampler>,
@@ -681,6 +685,7 @@ pub struct FrontStage {
 #[derive(Serialize, Deserialize)]
 struct FrontState {
     previous: Option<Vec<Vec3>>,
+    signature: SignatureState,
     resampler: Option<Resampler>,
     last_index: Option<u64>,
     last_position: Option<u64>,
@@ -694,6 +699,7 @@ impl FrontStage {
         Self {
             topology: topology.clone(),
             strain: StrainStage::new(topology, &config.strain),
+            signature: SignatureStage::new(topology, &config.signature, &config.strain),
             on_error: config.input.on_error,
             resampler: (config.resample.fps > 0.0)
                 .then(|| Resampler::with_max_gap(config.resample.fps, config.resample.max_gap)),
@@ -742,7 +748,7 @@ impl Stage for FrontStage {
                 self.last_position = self.last_position.max(Some(frame.index));
                 self.last_time = Some(frame.time);
                 match &mut self.resampler {
-                    None => out.push(Msg::Data(self.strain.push(&frame))),
+                    None => out.push(Msg::Data(strain_and_signature(&mut self.strain, &mut self.signature, &frame))),
                     Some(r) => {
                         let origin = frame.origin.clone();
                         let frames = r.push(frame);
@@ -757,7 +763,11 @@ impl Stage for FrontStage {
                                 return;
                             }
                         }
-                        out.extend(frames.iter().map(|f| Msg::Data(self.strain.push(f))));
+                        out.extend(
+                            frames
+                                .iter()
+                                .map(|f| Msg::Data(strain_and_signature(&mut self.strain, &mut self.signature, f))),
+                        );
                     }
                 }
             }
@@ -778,6 +788,7 @@ impl Stage for FrontStage {
     fn save(&self) -> Vec<u8> {
         encode_state(&FrontState {
             previous: self.strain.previous().map(<[Vec3]>::to_vec),
+            signature: self.signature.state(),
             resampler: self.resampler.clone(),
             last_index: self.last_index,
             last_position: self.last_position,
@@ -801,6 +812,11 @@ impl Stage for FrontStage {
                 return bad("a previous position is not finite");
             }
         }
+        for p in s.signature.positions() {
+            if p.len() != self.topology.vertex_count() || p.iter().flatten().any(|x| !x.is_finite()) {
+                return bad("a frame kept for the signature does not fit the mesh");
+            }
+        }
         if s.previous.is_some() != s.last_index.is_some() && self.resampler.is_none() {
             return bad("the previous frame and the last index disagree");
         }
@@ -810,6 +826,7 @@ impl Stage for FrontStage {
         if s.last_index > s.last_position || s.last_time.is_some_and(|t| !t.is_finite()) {
             return bad("the stream position is inconsistent");
         }
+        self.signature.restore(s.signature, s.previous.as_deref()).map_err(|r| StateError::invalid(Self::NAME, r))?;
         self.strain.restore_previous(s.previous);
         self.resampler = s.resampler;
         self.last_index = s.last_index;
@@ -818,6 +835,13 @@ impl Stage for FrontStage {
         self.errors = s.errors;
         Ok(())
     }
+}
+
+/// A frame's strain, with its signature (issue 10) computed next to it.
+fn strain_and_signature(strain: &mut StrainStage, signature: &mut SignatureStage, frame: &Frame) -> StrainFrame {
+    let mut s = strain.push(frame);
+    s.signature = signature.push(&frame.positions, &s.strain, &s.areas);
+    s
 }
 
 impl Stage for Labeler {
@@ -846,12 +870,22 @@ pub struct SegmentStage {
     frame_events: bool,
     /// Frame errors that passed (the summary's count).
     errors: u64,
+    /// Frame events carry the signature.
+    signature_events: bool,
+    /// Per-frame matching on signatures (metric `signature` or `fused`, with a library).
+    frame_matcher: Option<FrameMatcher>,
 }
 
 impl SegmentStage {
     /// A segment stage for `topology`.
     pub fn new(topology: &Topology, config: &Config) -> Self {
-        Self { segmenter: Segmenter::new(topology, &config.segments), frame_events: config.events.frames, errors: 0 }
+        Self {
+            segmenter: Segmenter::new(topology, &config.segments),
+            frame_events: config.events.frames,
+            errors: 0,
+            signature_events: config.events.signature,
+            frame_matcher: None,
+        }
     }
 
     /// The segmenter.
@@ -869,6 +903,8 @@ impl SegmentStage {
 struct SegmentStageState {
     segmenter: crate::segment::SegmenterState,
     errors: u64,
+    /// The per-frame matcher's alignments (its references come from the library, not the checkpoint).
+    frame_matcher: Option<FrameMatcher>,
 }
 
 impl Stage for SegmentStage {
@@ -886,9 +922,13 @@ impl Stage for SegmentStage {
                 deformed: frame.deformed_count,
                 degenerate: frame.counts.degenerate,
                 capped: frame.counts.capped,
+                signature: self.signature_events.then(|| frame.signature.clone()),
             }));
         }
         out.extend(self.segmenter.push(&frame).into_iter().map(Msg::Event));
+        if let Some(m) = &mut self.frame_matcher {
+            out.extend(m.push(frame.index, frame.time, &frame.signature).map(Msg::Event));
+        }
     }
 
     fn event(&mut self, event: Event, out: &mut Vec<Msg<Infallible>>) {
@@ -910,11 +950,25 @@ impl Stage for SegmentStage {
     }
 
     fn save(&self) -> Vec<u8> {
-        encode_state(&SegmentStageState { segmenter: self.segmenter.state(), errors: self.errors })
+        encode_state(&SegmentStageState {
+            segmenter: self.segmenter.state(),
+            errors: self.errors,
+            frame_matcher: self.frame_matcher.clone(),
+        })
     }
 
     fn restore(&mut self, bytes: &[u8]) -> Result<(), StateError> {
         let s: SegmentStageState = decode_state(Self::NAME, bytes)?;
+        match (&mut self.frame_matcher, s.frame_matcher) {
+            (None, None) => {}
+            (Some(now), Some(saved)) => now.restore(saved).map_err(|r| StateError::invalid(Self::NAME, r))?,
+            _ => {
+                return Err(StateError::invalid(
+                    Self::NAME,
+                    "the state was saved with per-frame matching and used without, or the reverse",
+                ));
+            }
+        }
         self.segmenter.restore_state(s.segmenter).map_err(|r| StateError::invalid(Self::NAME, r))?;
         self.errors = s.errors;
         Ok(())
@@ -933,6 +987,8 @@ pub struct PostStage {
     /// dropped once outside the window).
     live_frames: VecDeque<(usize, u64)>,
     window: usize,
+    /// Key-frame match events are not emitted (metric `signature` or `fused`: the frame matcher answers).
+    quiet: bool,
 }
 
 #[derive(Serialize, Deserialize)]
@@ -959,6 +1015,7 @@ impl PostStage {
             embeddings,
             live_frames: VecDeque::new(),
             window: config.matching.window,
+            quiet: config.metric != crate::config::Metric::Paper,
         })
     }
 
@@ -1006,7 +1063,9 @@ impl PostStage {
                     })
                     .collect();
                 let window = (update.key_frame + 1 - update.window_start) as u32;
-                out.push(Msg::Event(Event::Match { frame, time, window, best }));
+                if !self.quiet {
+                    out.push(Msg::Event(Event::Match { frame, time, window, best, metric: None }));
+                }
             }
             Err(e) => {
                 out.push(Msg::Event(Event::FrameError { origin: format!("key frame {frame}"), message: e.to_string() }))
@@ -1107,6 +1166,12 @@ impl Pipeline {
     /// Replaces the post stage (codebook labelling, matching).
     pub fn set_post(&mut self, post: PostStage) {
         self.post = post;
+    }
+
+    /// Installs the per-frame signature matcher (metric `signature` or `fused`); its `match` events follow
+    /// each frame's segment events.
+    pub fn set_frame_matcher(&mut self, matcher: FrameMatcher) {
+        self.segments.frame_matcher = Some(matcher);
     }
 
     /// The stages as one chain.

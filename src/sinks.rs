@@ -184,23 +184,23 @@ impl Sink for MemorySink {
     }
 }
 
-/// A sink that shows every event to `inspect` before passing it on.
+/// A sink that shows every event to `inspect` before passing on those it returns `true` for (a live view
+/// sees every event; the log may keep fewer).
 pub struct Inspect<S, F> {
     sink: S,
     inspect: F,
 }
 
-impl<S: Sink, F: FnMut(&Event)> Inspect<S, F> {
-    /// `sink`, with `inspect` called on every event.
+impl<S: Sink, F: FnMut(&Event) -> bool> Inspect<S, F> {
+    /// `sink`, with `inspect` called on every event, deciding whether it goes on to `sink`.
     pub fn new(sink: S, inspect: F) -> Self {
         Self { sink, inspect }
     }
 }
 
-impl<S: Sink, F: FnMut(&Event)> Sink for Inspect<S, F> {
+impl<S: Sink, F: FnMut(&Event) -> bool> Sink for Inspect<S, F> {
     fn event(&mut self, event: Event) -> Result<(), SinkError> {
-        (self.inspect)(&event);
-        self.sink.event(event)
+        if (self.inspect)(&event) { self.sink.event(event) } else { Ok(()) }
     }
     fn position(&self) -> LogPosition {
         self.sink.position()

@@ -277,6 +277,9 @@ pub struct StrainFrame {
     pub areas: Vec<f64>,
     /// Degenerate and capped counts.
     pub counts: StrainCounts,
+    /// The frame's strain signature (filled by the pipeline's front stage, [`crate::signature`]).
+    #[serde(default)]
+    pub signature: Vec<f64>,
 }
 
 /// The strain stage: frames in, [`StrainFrame`]s out. Frames must already fit the topology.
@@ -305,7 +308,7 @@ impl StrainStage {
         let counts = self.kernel.push(&frame.positions, &mut strain, &mut areas);
         self.previous.clone_from(&frame.positions);
         self.has_previous = true;
-        StrainFrame { index: frame.index, time: frame.time, strain, areas, counts }
+        StrainFrame { index: frame.index, time: frame.time, strain, areas, counts, signature: Vec::new() }
     }
 
     /// The previous frame's positions, if a frame was pushed (what a checkpoint stores).

@@ -69,9 +69,15 @@ fn outputs_on(shape: &Shape, paths: &[PathBuf], sets: &[&str]) -> Vec<(String, S
 fn library_and_similarity_are_byte_identical_at_1_2_and_3_workers() {
     let tmp = tempfile::tempdir().unwrap();
     let paths = tree(tmp.path());
-    // Every training graph a prototype; a capped farthest-point set (one exchange per prototype);
-    // pairwise codebooks.
-    for sets in [&["codebook.prototypes=0"][..], &["codebook.prototypes=3"], &["codebook.mode=pairwise"]] {
+    // The signature metric (DTW pairs); the paper's with every training graph a prototype, with a
+    // farthest-point set (one exchange per prototype) and with the cap; fused over pairwise codebooks.
+    for sets in [
+        &["metric=signature"][..],
+        &["metric=paper", "codebook.prototypes=0"],
+        &["metric=paper", "codebook.prototypes=3"],
+        &["metric=paper", "codebook.prototype_cap=2"],
+        &["metric=fused", "codebook.mode=pairwise"],
+    ] {
         let single = outputs_on(&Shape::single(), &paths, sets);
         assert_eq!(single.len(), 1);
         assert!(single[0].0.contains("strainmatch-codebook") && single[0].1.contains("\"rho\""));

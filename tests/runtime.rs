@@ -10,7 +10,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use proptest::prelude::*;
 use strainmatch::batch::{build_codebook, segment_frames};
 use strainmatch::checkpoint::{Checkpoint, CheckpointError, CheckpointStore, LogPosition, MemoryStore, StreamIdentity};
-use strainmatch::config::Config;
+use strainmatch::config::{Config, Metric};
 use strainmatch::events::Event;
 use strainmatch::mesh::{Frame, Topology};
 use strainmatch::pipeline::{
@@ -84,6 +84,22 @@ fn first_difference(a: &[String], b: &[String]) -> String {
         Some(i) => format!("line {i}:\n  {}\n  {}", a[i], b[i]),
         None => format!("lengths {} and {}", a.len(), b.len()),
     }
+}
+
+/// A library of two synthetic motions (with strain signatures, for the per-frame matcher).
+fn library(config: &Config) -> Arc<strainmatch::codebook::Codebook> {
+    let lib: Vec<_> = [MotionKind::BendTwo, MotionKind::Twist]
+        .into_iter()
+        .map(|k| {
+            let s = generate(k, &MotionParams { frames: 30, speed: 3.0, around: 10, rings: 21, ..Default::default() });
+            segment_frames(k.name(), &s.faces, &s.frames, config, Default::default()).unwrap()
+        })
+        .collect();
+    let training = Config {
+        codebook: strainmatch::config::CodebookSettings { k: 2, ..config.codebook.clone() },
+        ..config.clone()
+    };
+    Arc::new(build_codebook(&lib, &training, None).unwrap())
 }
 
 fn config() -> Config {
@@ -175,10 +191,17 @@ fn uninterrupted(stream: &Stream<'_>, all: &[SourceItem]) -> Vec<String> {
 fn killed_at_every_checkpoint_boundary_resumes_to_the_uninterrupted_log() {
     let config = config();
     let (all, _) = items(40);
-    for threaded in [false, true] {
-        let stream = Stream { threaded, capacity: 2, ..Stream::new("frames", &config) };
+    // Without a library, and with one under the default metric: per-frame matching on signatures (lag 4,
+    // so the signature stage's kept frames and the matcher's alignments are in every checkpoint).
+    let codebook = library(&config);
+    for (threaded, with_library) in [(false, false), (true, false), (false, true), (true, true)] {
+        let mut stream = Stream { threaded, capacity: 2, ..Stream::new("frames", &config) };
+        if with_library {
+            stream = stream.with_library(codebook.clone(), 7);
+        }
         let reference = uninterrupted(&stream, &all);
         assert!(reference.iter().any(|l| l.contains(r#""type":"key_frame""#)));
+        assert_eq!(reference.iter().any(|l| l.contains(r#""metric":"signature""#)), with_library);
         // How many checkpoints an uninterrupted run with a store saves.
         let full = MemoryStore::new();
         assert!(attempt(&stream, &all, &mut MemorySink::new(), &mut full.clone()).unwrap());
@@ -331,26 +354,17 @@ fn every_chain_gives_the_same_messages_inline_and_threaded() {
     let topology = Topology::from_shared(first, faces.clone()).unwrap();
     // The standard chain, without and with a library.
     both_drivers(|| Pipeline::new(&topology, &config).unwrap().into_chain(), &inputs, 3);
-    let lib: Vec<_> = [MotionKind::BendTwo, MotionKind::Twist]
-        .into_iter()
-        .map(|k| {
-            let s = generate(k, &MotionParams { frames: 30, speed: 3.0, around: 10, rings: 21, ..Default::default() });
-            segment_frames(k.name(), &s.faces, &s.frames, &config, Default::default()).unwrap()
-        })
-        .collect();
-    let codebook = Arc::new(
-        build_codebook(&lib, &Config::from_toml_str("", "t", &["codebook.k=2".into()]).unwrap(), None).unwrap(),
-    );
-    let with_library = both_drivers(
-        || {
-            let mut p = Pipeline::new(&topology, &config).unwrap();
-            p.set_post(strainmatch::pipeline::PostStage::with_codebook(codebook.clone(), &config).unwrap());
-            p.into_chain()
-        },
-        &inputs,
-        5,
-    );
-    assert!(with_library.iter().any(|m| m.contains("Match")), "the library chain matches");
+    // With a library: the paper's key-frame matcher, and the per-frame signature matcher (the default).
+    let codebook = library(&config);
+    for metric in [Metric::Paper, Metric::Signature] {
+        let config = Config { metric, ..config.clone() };
+        let stream = Stream::new("frames", &config).with_library(codebook.clone(), 1);
+        let with_library = both_drivers(|| stream.chain(&topology).unwrap(), &inputs, 5);
+        let matches = with_library.iter().filter(|m| m.contains("Match")).count();
+        assert!(matches > 0, "the library chain matches ({metric})");
+        let per_frame = with_library.iter().filter(|m| m.contains("metric: Some(")).count();
+        assert_eq!(per_frame > 0, metric == Metric::Signature, "{metric}: {per_frame} per-frame matches");
+    }
     // Under on_error = stop the front stage ends the stream itself.
     let stop = Config {
         input: strainmatch::config::InputSettings {

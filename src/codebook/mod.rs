@@ -50,7 +50,7 @@ pub enum CodebookError {
     #[error(transparent)]
     Pca(#[from] PcaError),
     /// The file could not be read or written.
-    #[error("codebook {path}: {reason}")]
+    #[error("library {path}: {reason}")]
     Io {
         /// File path.
         path: String,
@@ -58,7 +58,7 @@ pub enum CodebookError {
         reason: String,
     },
     /// The text is not JSON or does not have the codebook's fields.
-    #[error("codebook {origin}: not a valid codebook file: {reason}")]
+    #[error("library {origin}: not a valid library file (from `strainmatch library build`): {reason}")]
     Json {
         /// File path or `(string)`.
         origin: String,
@@ -66,7 +66,9 @@ pub enum CodebookError {
         reason: String,
     },
     /// The `"format"` field is not `strainmatch-codebook`.
-    #[error("codebook {origin}: \"format\" is {found:?}, expected \"strainmatch-codebook\" (is this a codebook file?)")]
+    #[error(
+        "library {origin}: \"format\" is {found:?}, expected \"strainmatch-codebook\" (is this a library file from `strainmatch library build`?)"
+    )]
     Format {
         /// File path or `(string)`.
         origin: String,
@@ -75,7 +77,7 @@ pub enum CodebookError {
     },
     /// The `"version"` field is not one this build reads.
     #[error(
-        "codebook {origin}: version {found} is not supported (this build reads version {supported}); rebuild it with `strainmatch library build`"
+        "library {origin}: version {found} is not supported (this build reads version {supported}); rebuild it with `strainmatch library build`"
     )]
     Version {
         /// File path or `(string)`.
@@ -86,9 +88,7 @@ pub enum CodebookError {
         supported: u64,
     },
     /// Sizes or values that do not fit together.
-    #[error(
-        "codebook {origin}: {what}; the file is damaged or was edited: rebuild it with `strainmatch library build`"
-    )]
+    #[error("library {origin}: {what}; the file is damaged or was edited: rebuild it with `strainmatch library build`")]
     Inconsistent {
         /// File path or `(string)`.
         origin: String,
@@ -123,6 +123,12 @@ pub struct ReferenceSequence {
     pub times: Vec<f64>,
     /// Projected embedding of each key frame (for alignment over embeddings).
     pub embeddings: Vec<Vec<f64>>,
+    /// Strain signature of every frame (library file version 2; empty in version 1 files).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub signatures: Vec<Vec<f64>>,
+    /// Frame index of each signature.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub signature_frames: Vec<u64>,
 }
 
 /// The label of one graph.
@@ -201,6 +207,9 @@ pub struct Codebook {
     /// What training saw.
     pub training: TrainingStats,
     engine: Engine,
+    /// The signature settings the references' signatures were made with (`None`: no signatures, e.g. a
+    /// version 1 file).
+    pub signature: Option<crate::config::SignatureSettings>,
 }
 
 impl PartialEq for Codebook {
@@ -214,6 +223,7 @@ impl PartialEq for Codebook {
             && self.d_bar.to_bits() == o.d_bar.to_bits()
             && self.references == o.references
             && self.training == o.training
+            && self.signature == o.signature
     }
 }
 
@@ -298,6 +308,8 @@ impl Codebook {
                 frames: s.frames.clone(),
                 times: s.times.clone(),
                 embeddings: classes.iter().map(|&c| projected[c].clone()).collect(),
+                signatures: Vec::new(),
+                signature_frames: Vec::new(),
             });
         }
         let prototypes: Vec<KeyFrameGraph> = emb.prototype_graphs.iter().map(|&i| graphs[i].clone()).collect();
@@ -312,6 +324,7 @@ impl Codebook {
             d_bar,
             references,
             training: TrainingStats { graphs: graphs.len(), distinct_graphs: emb.set.len(), cache: emb.stats },
+            signature: None,
             engine,
         })
     }

@@ -16,9 +16,10 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use crate::align::AlignError;
+use crate::batch::SignatureLibraryError;
 use crate::checkpoint::{Binding, Checkpoint, CheckpointError, CheckpointStore, StreamIdentity};
 use crate::codebook::Codebook;
-use crate::config::Config;
+use crate::config::{Config, Metric};
 use crate::mesh::{Frame, Topology, TopologyError};
 use crate::pipeline::{
     Chain, Ending, Input, Pipeline, PipelineError, PostStage, RunOptions, StandardChain, run_inline, run_threaded,
@@ -64,6 +65,9 @@ pub enum LiveError {
     /// The library does not suit the matching settings.
     #[error("the library cannot be matched with these [alignment] and [matching] settings")]
     Library(#[source] AlignError),
+    /// The library's signatures do not suit the `[signature]` settings (metric `signature` or `fused`).
+    #[error(transparent)]
+    Signatures(#[from] SignatureLibraryError),
 }
 
 /// What a live stream is: its name (the recording's path), configuration and library, and how it runs.
@@ -79,12 +83,15 @@ pub struct Stream<'a> {
     pub capacity: usize,
     /// One thread per stage (`true`, live commands) or all on the calling thread (tests, replays in tests).
     pub threaded: bool,
+    /// The chain emits a `frame` event for every frame even when `events.frames` is off (a live view counts
+    /// frames); the sink decides what the log keeps. Not part of the stream's identity.
+    pub frame_events: bool,
 }
 
 impl<'a> Stream<'a> {
     /// A stream named `name` under `config`, threaded, with channels of 16.
     pub fn new(name: impl Into<String>, config: &'a Config) -> Self {
-        Self { name: name.into(), config, library: None, capacity: 16, threaded: true }
+        Self { name: name.into(), config, library: None, capacity: 16, threaded: true, frame_events: false }
     }
 
     /// The same stream matched against `codebook`, whose file has `fingerprint`.
@@ -95,9 +102,18 @@ impl<'a> Stream<'a> {
 
     /// The standard chain for `topology`.
     pub fn chain(&self, topology: &Topology) -> Result<StandardChain, LiveError> {
-        let mut pipeline = Pipeline::new(topology, self.config)?;
+        let mut pipeline = if self.frame_events && !self.config.events.frames {
+            let mut with_frames = self.config.clone();
+            with_frames.events.frames = true;
+            Pipeline::new(topology, &with_frames)?
+        } else {
+            Pipeline::new(topology, self.config)?
+        };
         if let Some((codebook, _)) = &self.library {
             pipeline.set_post(PostStage::with_codebook(codebook.clone(), self.config).map_err(LiveError::Library)?);
+            if self.config.metric != Metric::Paper {
+                pipeline.set_frame_matcher(crate::batch::frame_matcher(codebook, self.config)?);
+            }
         }
         Ok(pipeline.into_chain())
     }

@@ -54,6 +54,15 @@ impl ReplaySource {
     /// stem beside it (else use [`ReplaySource::open_pc2`]), or a glTF file (`FILE.gltf#ANIMATION`, or the
     /// animation `input.animation` names, or the file's only one). `resume_after = Some(i)` skips positions `<= i`.
     pub fn open(path: &Path, input: &InputSettings, resume_after: Option<u64>) -> Result<Self, ReadError> {
+        // `FILE.gltf#ANIMATION` names a file that exists without its `#ANIMATION` part.
+        if std::fs::metadata(crate::gltf::split_animation(path).0).is_err() {
+            return Err(ReadError::Content {
+                origin: path.display().to_string(),
+                reason: "no such file or directory (a recording is a directory of frame files, a .pc2 point \
+                         cache or a .gltf/.glb file)"
+                    .into(),
+            });
+        }
         if path.is_dir() {
             let mut files = list_frame_files(path)?;
             // A directory that `watch` followed keeps its rejected files in `rejected/`; they keep their
@@ -88,7 +97,7 @@ impl ReplaySource {
         if !is_pc2 {
             return Err(ReadError::Content {
                 origin: path.display().to_string(),
-                reason: "a recording is a directory of frame files, a .pc2 point cache or a .gltf/.glb file".into(),
+                reason: "not a recording: a recording is a directory of frame files, a .pc2 point cache or a .gltf/.glb file".into(),
             });
         }
         let mesh = ["obj", "ply", "OBJ", "PLY"].iter().map(|e| path.with_extension(e)).find(|p| p.is_file());
@@ -96,9 +105,11 @@ impl ReplaySource {
             Some(mesh) => Self::open_pc2(path, &mesh, input, resume_after),
             None => Err(ReadError::Content {
                 origin: path.display().to_string(),
-                reason: "a PC2 file carries no faces and no .obj or .ply of the same name lies beside it; \
-                         name the mesh explicitly"
-                    .into(),
+                reason: format!(
+                    "a PC2 file carries no faces, and no .obj or .ply of the same name lies beside it; put the \
+                     mesh the cache was made from there as {}",
+                    path.with_extension("obj").display()
+                ),
             }),
         }
     }
