@@ -61,7 +61,7 @@ measure() {
     ;;
   esac
   t1=$(date +%s.%N)
-  bytes=$(awk '/^cluster worker/ { b += $9; p += $15 } END { printf "%d bytes to workers, %d to processes", b, p }' \
+  bytes=$(awk '/^cluster worker/ { b += $8; p += $14 } END { printf "%d bytes to workers, %d to processes", b, p }' \
     "$OUT/$name.err")
   printf '%-28s %7.2f s   %s\n' "$name" "$(echo "$t1 - $t0" | bc)" "$bytes"
 }

@@ -304,8 +304,10 @@ impl Exchanger {
         self.round += 1;
         self.traffic.exchanges += 1;
         self.input.advance_to(self.round);
+        // Park between steps (woken by arriving data, at most 1 ms): a spinning worker would take the
+        // core of the one still computing.
         while self.probe.less_than(self.input.time()) {
-            self.worker.step();
+            self.worker.step_or_park(Some(Duration::from_millis(1)));
         }
         // Faster workers may already have sent the next round's records: keep those.
         let mut inbox = self.inbox.borrow_mut();
@@ -432,7 +434,7 @@ where
         let traffic = ex.traffic;
         drop(ex.input);
         while !ex.probe.done() {
-            ex.worker.step();
+            ex.worker.step_or_park(Some(Duration::from_millis(1)));
         }
         PEER.with(|p| p.set((0, 1)));
         (out, traffic)
