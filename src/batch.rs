@@ -66,6 +66,9 @@ pub enum BatchError {
     /// Alignment failed.
     #[error(transparent)]
     Align(#[from] AlignError),
+    /// The library's signatures do not suit the `[signature]` settings.
+    #[error(transparent)]
+    Signatures(#[from] SignatureLibraryError),
 }
 
 /// What to keep of a segmented sequence besides its events.
@@ -292,12 +295,14 @@ pub fn segment_sequence(
     segment_sequence_with(path, config, keep, None, progress)
 }
 
-/// As [`segment_sequence`], with a post stage (codebook labels and matching: `segment --library`).
+/// As [`segment_sequence`], matched against a library (`segment --library`): codebook labels on the key
+/// frames, and the matches a live run of the same frames gives (per frame, or per key frame under metric
+/// `paper`).
 pub fn segment_sequence_with(
     path: &Path,
     config: &Config,
     keep: Keep,
-    post: Option<PostStage>,
+    library: Option<Arc<Codebook>>,
     progress: &mut dyn FnMut(u64, u64),
 ) -> Result<SequenceRun, BatchError> {
     let mut source = ReplaySource::open(path, &config.input, None)?;
@@ -309,8 +314,12 @@ pub fn segment_sequence_with(
         Ok(Box::new(std::iter::from_fn(move || again.next_item().map(Input::from))))
     })?;
     let mut pipeline = pipeline;
-    if let Some(post) = post {
-        pipeline.set_post(post);
+    if let Some(codebook) = library {
+        // Matched as a live run is: key-frame matches under metric paper, per-frame ones otherwise.
+        if config.metric != Metric::Paper {
+            pipeline.set_frame_matcher(frame_matcher(&codebook, config)?);
+        }
+        pipeline.set_post(PostStage::with_codebook(codebook, config)?);
     }
     let inputs = early
         .into_iter()

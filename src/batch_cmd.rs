@@ -14,7 +14,6 @@ use strainmatch::codebook::Codebook;
 use strainmatch::config::Config;
 use strainmatch::export::{SegmentOutputs, matrix_csv};
 use strainmatch::live_view::{self, Console, LiveView};
-use strainmatch::pipeline::PostStage;
 use strainmatch::render;
 use strainmatch::report::{self, FrameTally, Outcome};
 
@@ -147,13 +146,13 @@ pub(crate) fn cmd_segment(args: SegmentArgs) -> Result<Outcome> {
         gltf: args.gltf_out,
         signature: args.dump_signature,
     };
-    let post = match &args.library {
-        Some(p) => Some(PostStage::with_codebook(Arc::new(Codebook::load(p)?), &config)?),
+    let library = match &args.library {
+        Some(p) => Some(Arc::new(Codebook::load(p)?)),
         None => None,
     };
     let bar = progress_bar(0, "segment");
     let run =
-        strainmatch::batch::segment_sequence_with(&args.seq, &config, outputs.keep(), post, &mut |done, total| {
+        strainmatch::batch::segment_sequence_with(&args.seq, &config, outputs.keep(), library, &mut |done, total| {
             bar.set_length(total);
             bar.set_position(done);
         })?;

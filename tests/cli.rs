@@ -407,3 +407,36 @@ fn config_prints_the_documented_defaults_and_the_effective_configuration() {
     assert_eq!(o.status.code(), Some(1));
     assert!(stderr(&o).contains("labels.tau"), "{}", stderr(&o));
 }
+
+/// Regression (found at the issue 9 merge): with the default metric, `segment --library` emitted no match at
+/// all (the key-frame matcher is quiet under `signature` and the per-frame matcher was only installed by the
+/// live commands). It now gives exactly the match events a replay of the same frames gives.
+#[test]
+fn segment_with_a_library_gives_the_matches_of_a_replay() {
+    let tmp = tempfile::tempdir().unwrap();
+    let root = tmp.path();
+    let params = MotionParams { frames: 24, around: 8, rings: 9, ..Default::default() };
+    write_frames(&root.join("bend"), MotionKind::BendMiddle, &params, 0);
+    write_frames(&root.join("twist"), MotionKind::Twist, &params, 0);
+    let live = MotionParams { frames: 20, phase: 0.3, ..params };
+    write_frames(&root.join("live"), MotionKind::Twist, &live, 0);
+    let o = run(&["library", "build", "bend", "twist", "-o", "lib.json"], root);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let matches = |events: &str| -> Vec<String> {
+        std::fs::read_to_string(root.join(events))
+            .unwrap()
+            .lines()
+            .filter(|l| l.contains(r#""type":"match""#))
+            .map(|l| l.split_once(",\"type\"").unwrap().1.to_string())
+            .collect()
+    };
+    let o = run(&["segment", "live", "--library", "lib.json", "-o", "segment.jsonl"], root);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = run(&["replay", "live", "--library", "lib.json", "-o", "replay.jsonl", "--quiet"], root);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let (batch, replayed) = (matches("segment.jsonl"), matches("replay.jsonl"));
+    assert!(batch.len() >= 2, "{batch:?}");
+    assert!(batch.iter().all(|m| m.contains(r#""metric":"signature""#)), "{batch:?}");
+    assert_eq!(batch, replayed);
+    assert!(batch.last().unwrap().contains(r#""best":[{"reference":"twist""#), "{:?}", batch.last());
+}
