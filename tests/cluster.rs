@@ -13,15 +13,6 @@ use strainmatch::cluster::{self, ClusterArgs, Shape};
 use strainmatch::config::Config;
 use strainmatch::synth::{MotionKind, MotionParams, generate};
 
-fn write_sequence(dir: &Path, kind: MotionKind, params: &MotionParams) {
-    fs::create_dir_all(dir).unwrap();
-    let seq = generate(kind, params);
-    for (i, p) in seq.frames.iter().enumerate() {
-        let mut f = fs::File::create(dir.join(format!("{i:04}.obj"))).unwrap();
-        strainmatch::io::write_obj(&mut f, p, &seq.faces).unwrap();
-    }
-}
-
 fn small(phase: f64, speed: f64) -> MotionParams {
     MotionParams { around: 8, rings: 12, frames: 24, phase, speed, ..MotionParams::default() }
 }
@@ -39,7 +30,8 @@ fn tree(root: &Path) -> Vec<PathBuf> {
     seqs.iter()
         .map(|(name, kind, p)| {
             let dir = root.join(name);
-            write_sequence(&dir, *kind, p);
+            let seq = generate(*kind, p);
+            strainmatch::io::write_obj_frames(&dir, &seq.faces, &seq.frames).unwrap();
             dir
         })
         .collect()
@@ -215,13 +207,19 @@ fn comparable(path: &Path) -> Vec<u8> {
     serde_json::to_vec(&v).unwrap()
 }
 
+/// A host file of two free localhost ports.
+fn two_free_hosts(dir: &Path) -> PathBuf {
+    let ports = free_ports(2);
+    let hosts = dir.join("hosts");
+    fs::write(&hosts, format!("127.0.0.1:{}\n127.0.0.1:{}\n", ports[0], ports[1])).unwrap();
+    hosts
+}
+
 #[test]
 fn a_process_that_cannot_reach_its_peers_fails_clearly_within_the_timeout() {
     let tmp = tempfile::tempdir().unwrap();
     let paths = tree(tmp.path());
-    let ports = free_ports(2);
-    let hosts = tmp.path().join("hosts");
-    fs::write(&hosts, format!("127.0.0.1:{}\n127.0.0.1:{}\n", ports[0], ports[1])).unwrap();
+    let hosts = two_free_hosts(tmp.path());
     // Process 1 connects to process 0, which never starts; process 0 waits for process 1, which never
     // starts.
     for (process, want) in [("1", "could not reach process 0"), ("0", "could not reach process 1")] {
@@ -247,9 +245,7 @@ fn a_process_that_cannot_reach_its_peers_fails_clearly_within_the_timeout() {
 fn peers_of_another_shape_or_job_are_refused() {
     let tmp = tempfile::tempdir().unwrap();
     let paths = tree(tmp.path());
-    let ports = free_ports(2);
-    let hosts = tmp.path().join("hosts");
-    fs::write(&hosts, format!("127.0.0.1:{}\n127.0.0.1:{}\n", ports[0], ports[1])).unwrap();
+    let hosts = two_free_hosts(tmp.path());
     let spawn = |process: &str, workers: &str, k: &str| {
         bin()
             .args(["similarity", "--processes", "2", "--process", process, "--workers", workers])
