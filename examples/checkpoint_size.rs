@@ -35,6 +35,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     println!("faces (stored once) {:>8} triangles", cp.faces.len());
     let bytes = cp.to_bytes();
     println!("checkpoint file     {:>10} bytes after {frames} frames", bytes.len());
+    let mut encode = f64::INFINITY;
+    for _ in 0..5 {
+        let t = Instant::now();
+        std::hint::black_box(cp.to_bytes());
+        encode = encode.min(t.elapsed().as_secs_f64());
+    }
+    println!("file bytes (best of 5) {:>7.2} ms (encode + checksum)", encode * 1e3);
     let tmp = std::env::temp_dir().join(format!("strainmatch-checkpoint-size-{}.bin", std::process::id()));
     let mut file = FileStore::new(&tmp);
     let mut best = f64::INFINITY;
@@ -44,6 +51,6 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         best = best.min(t.elapsed().as_secs_f64());
     }
     file.clear()?;
-    println!("save (best of 5)    {:>10.2} ms", best * 1e3);
+    println!("save (best of 5)    {:>10.2} ms (file bytes + write + fsync + rename)", best * 1e3);
     Ok(())
 }

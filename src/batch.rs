@@ -27,7 +27,7 @@ use crate::labels::{LabelFrame, smooth_strain};
 use crate::math::Vec3;
 use crate::mesh::{Frame, Topology, TopologyError};
 use crate::pipeline::{
-    Chain, FrontStage, Input, Node, Pipeline, PipelineError, PostStage, RunOptions, Tap, events_only,
+    Chain, FrontSettings, FrontStage, Input, Node, Pipeline, PipelineError, PostStage, RunOptions, Tap, events_only,
     inputs_from_positions, run_inline,
 };
 use crate::render::SegmentBox;
@@ -182,11 +182,12 @@ fn global_mean_strain(inputs: impl Iterator<Item = Input>, topology: &Topology, 
     let mut sum = StrainSum::default();
     let (mut values, mut scratch) = (Vec::new(), Vec::new());
     let rounds = config.labels.smoothing;
-    let mut chain = Node::new(FrontStage::new(topology, config)).then(Tap::new(|s: &StrainFrame| {
-        values.clone_from(&s.strain);
-        smooth_strain(topology, &mut values, &mut scratch, rounds);
-        sum.add_frame(&values);
-    }));
+    let mut chain =
+        Node::new(FrontStage::new(topology, &FrontSettings::from(config))).then(Tap::new(|s: &StrainFrame| {
+            values.clone_from(&s.strain);
+            smooth_strain(topology, &mut values, &mut scratch, rounds);
+            sum.add_frame(&values);
+        }));
     let _ = run_inline(&mut chain, inputs, RunOptions::default(), |_| Ok::<(), Infallible>(()));
     drop(chain);
     sum.mean()
@@ -218,7 +219,7 @@ fn run_pipeline(
     pipeline.segments.segmenter_mut().record_finished(keep.st);
     let (mut frames, mut times, mut signatures) = (Vec::new(), Vec::new(), Vec::new());
     let (mut strain, mut labels, mut events) = (Vec::new(), Vec::new(), Vec::new());
-    let Pipeline { front, labels: labeler, segments, post } = pipeline;
+    let Pipeline { front, labels: labeler, segments, post, .. } = pipeline;
     let mut chain = Node::new(front)
         .then(Tap::new(|s: &StrainFrame| {
             frames.push(s.index);

@@ -12,7 +12,7 @@ use crate::codebook::Codebook;
 use crate::config::Config;
 use crate::events::Event;
 use crate::mesh::Topology;
-use crate::pipeline::{Pipeline, PostStage, inputs_from_positions};
+use crate::pipeline::{Pipeline, inputs_from_positions};
 use crate::synth::{MotionKind, MotionParams, Shape, SynthSequence, concatenate, generate};
 
 /// Settings the demo applies before the user's `--set` overrides: a short live window, so that the view
@@ -154,7 +154,7 @@ pub fn run_demo(config: &Config, on_event: &mut dyn FnMut(&Event)) -> Result<Dem
     let topology = Topology::new(live.frames[0].len(), live.faces.clone())
         .map_err(|error| BatchError::Topology { path: "demo live sequence".into(), error })?;
     let mut pipeline = Pipeline::new(&topology, config)?;
-    pipeline.set_post(PostStage::with_codebook(codebook.clone(), config)?);
+    pipeline.set_codebook(codebook.clone())?;
     if config.metric != crate::config::Metric::Paper {
         let matcher = crate::batch::frame_matcher(&codebook, config)
             .map_err(|e| BatchError::NoFrames(format!("demo library: {e}")))?;

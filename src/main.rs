@@ -21,7 +21,7 @@ use strainmatch::config::Config;
 use strainmatch::events::Event;
 use strainmatch::export::{SegmentOutputs, matrix_csv};
 use strainmatch::live_view::{self, Console, LiveView};
-use strainmatch::pipeline::PostStage;
+use strainmatch::pipeline::{PostSettings, PostStage};
 use strainmatch::render;
 use strainmatch::report::{self, FrameTally, Outcome};
 use strainmatch::runtime::live::{self, Start, Stream};
@@ -435,7 +435,7 @@ fn cmd_segment(args: SegmentArgs) -> Result<Outcome> {
         signature: args.dump_signature,
     };
     let post = match &args.library {
-        Some(p) => Some(PostStage::with_codebook(Arc::new(Codebook::load(p)?), &config)?),
+        Some(p) => Some(PostStage::with_codebook(Arc::new(Codebook::load(p)?), &PostSettings::from(&config))?),
         None => None,
     };
     let bar = progress_bar(0, "segment");

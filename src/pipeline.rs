@@ -25,7 +25,10 @@ use crate::align::frame_match::FrameMatcher;
 use crate::align::live::{LiveMatcher, LiveReference};
 use crate::align::{AlignError, Scoring, Symbol};
 use crate::codebook::{Codebook, ReferenceSequence};
-use crate::config::{Config, OnError, SymbolKind};
+use crate::config::{
+    AlignmentSettings, Config, LabelSettings, MatchingSettings, Metric, OnError, ResampleSettings, SegmentSettings,
+    SignatureSettings, StrainSettings, SymbolKind,
+};
 use crate::events::{Event, MatchEntry};
 use crate::io::ReadError;
 use crate::io::resample::Resampler;
@@ -153,7 +156,44 @@ pub struct StageState {
     /// The stage's [`Stage::NAME`].
     pub name: String,
     /// Its state, in the stage's own postcard encoding.
+    #[serde(with = "byte_string")]
     pub bytes: Vec<u8>,
+}
+
+/// A `Vec<u8>` as one byte string rather than a sequence of numbers: in postcard the same bytes on the
+/// wire (a varint length, then the bytes), but written with one copy instead of one call per byte (the
+/// encoding of a multi-megabyte checkpoint went from ~15 ms to well under 1).
+mod byte_string {
+    use serde::de::{Deserializer, Error, SeqAccess, Visitor};
+    use serde::ser::Serializer;
+
+    pub fn serialize<S: Serializer>(bytes: &[u8], s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_bytes(bytes)
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<u8>, D::Error> {
+        struct Bytes;
+        impl<'de> Visitor<'de> for Bytes {
+            type Value = Vec<u8>;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("a byte string")
+            }
+            fn visit_bytes<E: Error>(self, v: &[u8]) -> Result<Vec<u8>, E> {
+                Ok(v.to_vec())
+            }
+            fn visit_byte_buf<E: Error>(self, v: Vec<u8>) -> Result<Vec<u8>, E> {
+                Ok(v)
+            }
+            fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Vec<u8>, A::Error> {
+                let mut out = Vec::with_capacity(seq.size_hint().unwrap_or(0).min(1 << 20));
+                while let Some(b) = seq.next_element()? {
+                    out.push(b);
+                }
+                Ok(out)
+            }
+        }
+        d.deserialize_byte_buf(Bytes)
+    }
 }
 
 /// Why a saved stage state cannot be restored. Every variant names the stage.
@@ -695,14 +735,14 @@ struct FrontState {
 
 impl FrontStage {
     /// A front stage for `topology`.
-    pub fn new(topology: &Topology, config: &Config) -> Self {
+    pub fn new(topology: &Topology, settings: &FrontSettings) -> Self {
         Self {
             topology: topology.clone(),
-            strain: StrainStage::new(topology, &config.strain),
-            signature: SignatureStage::new(topology, &config.signature, &config.strain),
-            on_error: config.input.on_error,
-            resampler: (config.resample.fps > 0.0)
-                .then(|| Resampler::with_max_gap(config.resample.fps, config.resample.max_gap)),
+            strain: StrainStage::new(topology, &settings.strain),
+            signature: SignatureStage::new(topology, &settings.signature, &settings.strain),
+            on_error: settings.on_error,
+            resampler: (settings.resample.fps > 0.0)
+                .then(|| Resampler::with_max_gap(settings.resample.fps, settings.resample.max_gap)),
             last_index: None,
             last_position: None,
             last_time: None,
@@ -878,12 +918,12 @@ pub struct SegmentStage {
 
 impl SegmentStage {
     /// A segment stage for `topology`.
-    pub fn new(topology: &Topology, config: &Config) -> Self {
+    pub fn new(topology: &Topology, settings: &SegmentStageSettings) -> Self {
         Self {
-            segmenter: Segmenter::new(topology, &config.segments),
-            frame_events: config.events.frames,
+            segmenter: Segmenter::new(topology, &settings.segments),
+            frame_events: settings.frame_events,
             errors: 0,
-            signature_events: config.events.signature,
+            signature_events: settings.signature_events,
             frame_matcher: None,
         }
     }
@@ -999,23 +1039,23 @@ struct PostState {
 
 impl PostStage {
     /// A post stage matching against the references of `codebook`, with `[alignment]` and `[matching]`.
-    pub fn with_codebook(codebook: Arc<Codebook>, config: &Config) -> Result<Self, AlignError> {
-        let embeddings = config.alignment.symbols == SymbolKind::Embeddings;
-        let scoring = Scoring::from_settings(&codebook.centres, &config.alignment)?;
+    pub fn with_codebook(codebook: Arc<Codebook>, settings: &PostSettings) -> Result<Self, AlignError> {
+        let embeddings = settings.alignment.symbols == SymbolKind::Embeddings;
+        let scoring = Scoring::from_settings(&codebook.centres, &settings.alignment)?;
         let references = codebook
             .references
             .iter()
             .map(|r| LiveReference { name: r.name.clone(), symbols: reference_symbols(r, embeddings) })
             .collect();
-        let matcher = LiveMatcher::new(references, scoring, config.matching.window, config.matching.top)?
-            .with_normalisation(config.alignment.normalize);
+        let matcher = LiveMatcher::new(references, scoring, settings.matching.window, settings.matching.top)?
+            .with_normalisation(settings.alignment.normalize);
         Ok(Self {
             codebook: Some(codebook),
             matcher: Some(matcher),
             embeddings,
             live_frames: VecDeque::new(),
-            window: config.matching.window,
-            quiet: config.metric != crate::config::Metric::Paper,
+            window: settings.matching.window,
+            quiet: settings.metric != Metric::Paper,
         })
     }
 
@@ -1124,6 +1164,96 @@ pub fn reference_symbols(r: &ReferenceSequence, embeddings: bool) -> Vec<Symbol>
 }
 
 // ---------------------------------------------------------------------------------------------------------
+// Stage settings
+
+/// What the front stage reads of the configuration: `input.on_error`, `[resample]`, `[strain]`,
+/// `[signature]`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrontSettings {
+    /// What a bad frame does to the stream.
+    pub on_error: OnError,
+    /// Resampling to a fixed rate (off when `fps` is 0).
+    pub resample: ResampleSettings,
+    /// The strain kernel.
+    pub strain: StrainSettings,
+    /// The per-frame strain signature.
+    pub signature: SignatureSettings,
+}
+
+impl From<&Config> for FrontSettings {
+    fn from(config: &Config) -> Self {
+        Self {
+            on_error: config.input.on_error,
+            resample: config.resample.clone(),
+            strain: config.strain.clone(),
+            signature: config.signature.clone(),
+        }
+    }
+}
+
+/// What the segment stage reads of the configuration: `[segments]` and `[events]`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SegmentStageSettings {
+    /// The segmenter's noise floor and emission lag.
+    pub segments: SegmentSettings,
+    /// Emit a `frame` event per frame (`events.frames`; live commands also turn it on for their view).
+    pub frame_events: bool,
+    /// Frame events carry the signature (`events.signature`).
+    pub signature_events: bool,
+}
+
+impl From<&Config> for SegmentStageSettings {
+    fn from(config: &Config) -> Self {
+        Self {
+            segments: config.segments.clone(),
+            frame_events: config.events.frames,
+            signature_events: config.events.signature,
+        }
+    }
+}
+
+/// What the post stage reads of the configuration: `[alignment]`, `[matching]` and `metric`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PostSettings {
+    /// Scoring of the key-frame alignment.
+    pub alignment: AlignmentSettings,
+    /// The sliding window and how many matches an event lists.
+    pub matching: MatchingSettings,
+    /// Key-frame match events are emitted only with metric `paper` (otherwise the frame matcher answers).
+    pub metric: Metric,
+}
+
+impl From<&Config> for PostSettings {
+    fn from(config: &Config) -> Self {
+        Self { alignment: config.alignment.clone(), matching: config.matching.clone(), metric: config.metric }
+    }
+}
+
+/// Every standard stage's settings, taken once from a [`Config`] (by [`Pipeline::new`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct StageSettings {
+    /// The front stage's.
+    pub front: FrontSettings,
+    /// The labeller's (`[labels]`).
+    pub labels: LabelSettings,
+    /// The segment stage's.
+    pub segments: SegmentStageSettings,
+    /// The post stage's.
+    pub post: PostSettings,
+}
+
+impl From<&Config> for StageSettings {
+    fn from(config: &Config) -> Self {
+        Self {
+            front: FrontSettings::from(config),
+            labels: config.labels.clone(),
+            segments: SegmentStageSettings::from(config),
+            post: PostSettings::from(config),
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------------------------------
 // The standard chain
 
 /// The standard chain: front → labels → segments → post.
@@ -1140,27 +1270,44 @@ pub struct Pipeline {
     pub segments: SegmentStage,
     /// Codebook labels and matching.
     pub post: PostStage,
+    /// What [`Pipeline::set_codebook`] builds the post stage with.
+    post_settings: PostSettings,
 }
 
 impl Pipeline {
-    /// A live pipeline (σ policies `running`, `window`, `fixed`).
+    /// A live pipeline (σ policies `running`, `window`, `fixed`): the one place that turns a configuration
+    /// into the stages' settings.
     pub fn new(topology: &Topology, config: &Config) -> Result<Self, PipelineError> {
-        let labels = Labeler::new(topology, &config.labels)?;
-        Ok(Self::assemble(topology, config, labels))
+        Self::from_settings(topology, &StageSettings::from(config))
+    }
+
+    /// A live pipeline from settings already taken from a configuration (and possibly adjusted).
+    pub fn from_settings(topology: &Topology, settings: &StageSettings) -> Result<Self, PipelineError> {
+        let labels = Labeler::new(topology, &settings.labels)?;
+        Ok(Self::assemble(topology, settings, labels))
     }
 
     /// A batch pipeline whose σ comes from the mean strain of the whole sequence (policy `global`).
     pub fn with_global_mean(topology: &Topology, config: &Config, mean: f64) -> Self {
-        Self::assemble(topology, config, Labeler::with_global_mean(topology, &config.labels, mean))
+        let settings = StageSettings::from(config);
+        let labels = Labeler::with_global_mean(topology, &settings.labels, mean);
+        Self::assemble(topology, &settings, labels)
     }
 
-    fn assemble(topology: &Topology, config: &Config, labels: Labeler) -> Self {
+    fn assemble(topology: &Topology, settings: &StageSettings, labels: Labeler) -> Self {
         Self {
-            front: FrontStage::new(topology, config),
+            front: FrontStage::new(topology, &settings.front),
             labels,
-            segments: SegmentStage::new(topology, config),
+            segments: SegmentStage::new(topology, &settings.segments),
             post: PostStage::default(),
+            post_settings: settings.post.clone(),
         }
+    }
+
+    /// Labels key frames with `codebook` and matches them against its references (the post stage).
+    pub fn set_codebook(&mut self, codebook: Arc<Codebook>) -> Result<(), AlignError> {
+        self.post = PostStage::with_codebook(codebook, &self.post_settings)?;
+        Ok(())
     }
 
     /// Replaces the post stage (codebook labelling, matching).

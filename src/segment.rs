@@ -99,7 +99,25 @@ struct PendingKeyFrame {
     born: Vec<SegmentId>,
     /// Segments with deformed triangles at this frame, renamed on merges.
     active: Vec<SegmentId>,
+    /// Triangle areas at this frame, for its graph; emptied once the frame can no longer be a key frame
+    /// (it stays queued, so that later candidates are emitted exactly when they would be otherwise).
     areas: Vec<f64>,
+}
+
+impl PendingKeyFrame {
+    /// Whether this candidate may still turn out a key frame: it is the first frame, a significant segment
+    /// ended just before it, or a segment born at it may still count as starting here. A born segment that
+    /// ended as noise never becomes significant, and one merged into an earlier-started survivor never
+    /// starts here again (a segment's start only moves earlier), so once this is false it stays false and
+    /// `Segmenter::resolve` will not need the areas.
+    fn may_be_key_frame(&self, segments: &BTreeMap<SegmentId, Segment>) -> bool {
+        self.first
+            || self.segment_end
+            || self
+                .born
+                .iter()
+                .any(|id| segments.get(id).is_some_and(|s| s.first == self.frame && (s.significant || !s.ended)))
+    }
 }
 
 /// Counters of a segmenter.
@@ -161,6 +179,8 @@ struct Scratch {
     now_live: Vec<SegmentId>,
     /// Resolved candidates whose buffers are reused.
     spare: Vec<PendingKeyFrame>,
+    /// Area buffers released by candidates that can no longer be key frames, reused.
+    spare_areas: Vec<Vec<f64>>,
 }
 
 /// Resolved candidates kept for their buffers.
@@ -269,8 +289,22 @@ impl Segmenter {
             self.queue(frame, is_first, segment_end, born);
         }
         self.emit_ready(p, false, &mut events);
+        self.release_dead_candidates();
         self.collect_garbage();
         events
+    }
+
+    /// Frees the areas of the queued candidates that can no longer be key frames (most of a pending key
+    /// frame's memory and of a checkpoint's size; see [`PendingKeyFrame::may_be_key_frame`]).
+    fn release_dead_candidates(&mut self) {
+        for pk in &mut self.pending {
+            if !pk.areas.is_empty() && !pk.may_be_key_frame(&self.segments) {
+                let areas = std::mem::take(&mut pk.areas);
+                if self.scratch.spare_areas.len() < SPARE_CANDIDATES {
+                    self.scratch.spare_areas.push(areas);
+                }
+            }
+        }
     }
 
     /// Step 1, group: this frame's deformed triangles by edge adjacency, with each group's links (the
@@ -494,6 +528,11 @@ impl Segmenter {
         pk.born = born;
         pk.active.clear();
         pk.active.extend_from_slice(&self.live);
+        if pk.areas.capacity() == 0
+            && let Some(buf) = self.scratch.spare_areas.pop()
+        {
+            pk.areas = buf;
+        }
         pk.areas.clear();
         pk.areas.extend_from_slice(&frame.areas);
         self.pending.push_back(pk);
@@ -675,7 +714,9 @@ impl Segmenter {
         }
         let last = state.last_frame.unwrap_or(0);
         for pk in &state.pending {
-            if pk.areas.len() != n || pk.frame > last || state.last_frame.is_none() {
+            // Only a candidate that can no longer be a key frame has released its areas.
+            let areas_ok = pk.areas.len() == n || (pk.areas.is_empty() && !pk.first && !pk.segment_end);
+            if !areas_ok || pk.frame > last || state.last_frame.is_none() {
                 return Err(format!("pending key frame {} does not fit the mesh or the stream", pk.frame));
             }
             if pk.born.iter().chain(&pk.active).any(|&id| id >= state.next_id) {
@@ -740,6 +781,50 @@ mod tests {
         assert_eq!(a, vec![1, 2, 3, 5, 9]);
         merge_sorted(&mut a, &[10, 11], &mut Vec::new());
         assert_eq!(a, vec![1, 2, 3, 5, 9, 10, 11]);
+    }
+
+    fn frame(index: u64, deformed: &[u32], n: usize) -> LabelFrame {
+        let mut mask = vec![false; n];
+        deformed.iter().for_each(|&t| mask[t as usize] = true);
+        LabelFrame {
+            index,
+            time: index as f64,
+            deformed_count: deformed.len() as u32,
+            deformed: mask,
+            areas: vec![1.0; n],
+            sigma: 1.0,
+            threshold: 1.0,
+            counts: Default::default(),
+            signature: Vec::new(),
+        }
+    }
+
+    #[test]
+    fn a_candidate_that_can_no_longer_be_a_key_frame_releases_its_areas() {
+        // A strip of 12 triangles: segment A (triangle 0) lives on; B (triangle 10) is born at frame 1 and
+        // ends as noise after one frame, so frame 1 can no longer be a key frame once frame 2 is seen.
+        let faces: Vec<[u32; 3]> = (0..12u32).map(|i| [i, i + 1, i + 2]).collect();
+        let topology = Topology::new(14, faces).unwrap();
+        let settings =
+            SegmentSettings { min_triangles: 0.0, min_frames: 2, max_lag: crate::config::MaxLag::Frames(32) };
+        let mut seg = Segmenter::new(&topology, &settings);
+        seg.push(&frame(0, &[0], 12));
+        seg.push(&frame(1, &[0, 10], 12));
+        assert!(seg.pending.iter().all(|pk| pk.areas.len() == 12), "both candidates are still open");
+        seg.push(&frame(2, &[0], 12));
+        let held: Vec<(u64, usize)> = seg.pending.iter().map(|pk| (pk.frame, pk.areas.len())).collect();
+        assert_eq!(held, vec![(0, 12), (1, 0)], "frame 0 (first) keeps its areas, frame 1 has released them");
+        // A state with a released candidate restores; one whose certain key frame lost its areas does not.
+        let state = seg.state();
+        Segmenter::new(&topology, &settings).restore_state(state.clone()).unwrap();
+        let mut edited = state;
+        edited.pending[0].areas.clear();
+        assert!(Segmenter::new(&topology, &settings).restore_state(edited).is_err());
+        // The released candidate still blocks the queue: nothing is emitted before A ends, then frame 0 only.
+        let events = seg.push(&frame(3, &[], 12));
+        let keys: Vec<u64> =
+            events.iter().filter_map(|e| if let Event::KeyFrame(k) = e { Some(k.frame) } else { None }).collect();
+        assert_eq!(keys, vec![0, 3]);
     }
 
     #[test]

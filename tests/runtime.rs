@@ -14,7 +14,7 @@ use strainmatch::config::{Config, Metric};
 use strainmatch::events::Event;
 use strainmatch::mesh::{Frame, Topology};
 use strainmatch::pipeline::{
-    Chain, FrontStage, Input, Node, Pipeline, RunOptions, StateError, Tap, run_inline, run_threaded,
+    Chain, FrontSettings, FrontStage, Input, Node, Pipeline, RunOptions, StateError, Tap, run_inline, run_threaded,
 };
 use strainmatch::rng::SplitMix64;
 use strainmatch::runtime::live::{self, Start, Stream};
@@ -382,7 +382,7 @@ fn every_chain_gives_the_same_messages_inline_and_threaded() {
     };
     both_drivers(tapped, &inputs, 4);
     // The front stage alone.
-    both_drivers(|| Node::new(FrontStage::new(&topology, &config)), &inputs, 1);
+    both_drivers(|| Node::new(FrontStage::new(&topology, &FrontSettings::from(&config))), &inputs, 1);
 }
 
 /// A checkpoint taken mid-stream, with its stream.
@@ -535,4 +535,20 @@ proptest! {
             prop_assert!(Checkpoint::from_bytes(&mutated, "s").is_err());
         }
     }
+}
+
+/// The stage states inside a checkpoint are written as one byte string (one copy): on the wire exactly
+/// what the earlier sequence-of-numbers encoding wrote, so files saved before still load.
+#[test]
+fn stage_state_bytes_keep_their_wire_format() {
+    #[derive(serde::Serialize)]
+    struct Before {
+        name: String,
+        bytes: Vec<u8>,
+    }
+    let bytes: Vec<u8> = (0..=255u8).cycle().take(1000).collect();
+    let now = strainmatch::pipeline::StageState { name: "front".into(), bytes: bytes.clone() };
+    let encoded = postcard::to_allocvec(&now).unwrap();
+    assert_eq!(encoded, postcard::to_allocvec(&Before { name: "front".into(), bytes }).unwrap());
+    assert_eq!(postcard::from_bytes::<strainmatch::pipeline::StageState>(&encoded).unwrap(), now);
 }

@@ -22,7 +22,7 @@ use crate::codebook::Codebook;
 use crate::config::{Config, Metric};
 use crate::mesh::{Frame, Topology, TopologyError};
 use crate::pipeline::{
-    Chain, Ending, Input, Pipeline, PipelineError, PostStage, RunOptions, StandardChain, run_inline, run_threaded,
+    Chain, Ending, Input, Pipeline, PipelineError, RunOptions, StageSettings, StandardChain, run_inline, run_threaded,
 };
 use crate::sinks::{Checkpointing, Sink, SinkError};
 use crate::sources::SourceItem;
@@ -102,15 +102,11 @@ impl<'a> Stream<'a> {
 
     /// The standard chain for `topology`.
     pub fn chain(&self, topology: &Topology) -> Result<StandardChain, LiveError> {
-        let mut pipeline = if self.frame_events && !self.config.events.frames {
-            let mut with_frames = self.config.clone();
-            with_frames.events.frames = true;
-            Pipeline::new(topology, &with_frames)?
-        } else {
-            Pipeline::new(topology, self.config)?
-        };
+        let mut settings = StageSettings::from(self.config);
+        settings.segments.frame_events |= self.frame_events;
+        let mut pipeline = Pipeline::from_settings(topology, &settings)?;
         if let Some((codebook, _)) = &self.library {
-            pipeline.set_post(PostStage::with_codebook(codebook.clone(), self.config).map_err(LiveError::Library)?);
+            pipeline.set_codebook(codebook.clone()).map_err(LiveError::Library)?;
             if self.config.metric != Metric::Paper {
                 pipeline.set_frame_matcher(crate::batch::frame_matcher(codebook, self.config)?);
             }
