@@ -4,7 +4,8 @@
 //! it processed and its event log continues exactly: no event duplicated or missing.
 //!
 //! The file is `MAGIC`, the format version (u32 LE), the payload length (u64 LE), the payload (postcard)
-//! and an FNV-1a checksum of the payload (u64 LE). The mesh connectivity is stored once, in the payload's
+//! and a CRC-32 (IEEE) checksum of the payload, zero-extended to u64 LE (format 2 used FNV-1a there and
+//! still loads). The mesh connectivity is stored once, in the payload's
 //! header; stages store only their own dynamic state and validate it when restored. A state is bound to its
 //! stream: the recording's identity (source, vertex count, a fingerprint of the faces), the digest of the
 //! configuration that shapes the events, and the library's fingerprint; a mismatch is a typed error.
@@ -25,7 +26,16 @@ use crate::pipeline::StageState;
 pub const MAGIC: [u8; 8] = *b"SMSTATE\0";
 
 /// Version of the checkpoint format (bumped on any incompatible change of the file or of a stage state).
-pub const VERSION: u32 = 2;
+pub const VERSION: u32 = 3;
+
+/// The previous format: the same payload, an FNV-1a checksum (byte-serial, ~1.4 ns a byte: 6 ms of a
+/// 4.5 MB checkpoint's save, where CRC-32 with carry-less multiplication takes well under 1 ms).
+const VERSION_FNV: u32 = 2;
+
+/// The checksum of a payload in the current format.
+pub fn checksum(payload: &[u8]) -> u64 {
+    crc32fast::hash(payload) as u64
+}
 
 /// Why a checkpoint cannot be read, written or used.
 #[derive(Debug, thiserror::Error)]
@@ -277,13 +287,19 @@ impl Checkpoint {
 
     /// The checkpoint as file bytes.
     pub fn to_bytes(&self) -> Vec<u8> {
-        let payload = postcard::to_allocvec(self).expect("checkpoints encode");
-        let mut out = Vec::with_capacity(payload.len() + 28);
+        // Encoded straight after the header into a buffer of about the right size (one copy of the states).
+        let estimate =
+            self.stages.iter().map(|s| s.name.len() + s.bytes.len() + 10).sum::<usize>() + self.faces.len() * 12 + 1024;
+        let mut out = Vec::with_capacity(estimate);
         out.extend_from_slice(&MAGIC);
         out.extend_from_slice(&VERSION.to_le_bytes());
-        out.extend_from_slice(&(payload.len() as u64).to_le_bytes());
-        out.extend_from_slice(&payload);
-        out.extend_from_slice(&fingerprint(&payload).to_le_bytes());
+        out.extend_from_slice(&[0; 8]);
+        let mut out = postcard::to_extend(self, out).expect("checkpoints encode");
+        let header = MAGIC.len() + 12;
+        let len = (out.len() - header) as u64;
+        out[MAGIC.len() + 4..header].copy_from_slice(&len.to_le_bytes());
+        let sum = checksum(&out[header..]);
+        out.extend_from_slice(&sum.to_le_bytes());
         out
     }
 
@@ -298,7 +314,7 @@ impl Checkpoint {
             return Err(CheckpointError::Length { path, found: bytes.len() as u64, expected: header as u64 + 8 });
         }
         let version = u32::from_le_bytes(bytes[8..12].try_into().expect("4 bytes"));
-        if version != VERSION {
+        if version != VERSION && version != VERSION_FNV {
             return Err(CheckpointError::Version { path, found: version, expected: VERSION });
         }
         let len = u64::from_le_bytes(bytes[12..20].try_into().expect("8 bytes"));
@@ -308,7 +324,8 @@ impl Checkpoint {
         }
         let payload = &bytes[header..header + len as usize];
         let sum = u64::from_le_bytes(bytes[header + len as usize..].try_into().expect("8 bytes"));
-        if fingerprint(payload) != sum {
+        let computed = if version == VERSION_FNV { fingerprint(payload) } else { checksum(payload) };
+        if computed != sum {
             return Err(CheckpointError::Checksum { path });
         }
         postcard::from_bytes(payload).map_err(|source| CheckpointError::Decode { path, source })

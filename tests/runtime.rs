@@ -489,7 +489,7 @@ fn with_payload(bytes: &[u8], edit: impl FnOnce(&mut Vec<u8>)) -> Vec<u8> {
     let mut out = bytes[..12].to_vec();
     out.extend_from_slice(&(payload.len() as u64).to_le_bytes());
     out.extend_from_slice(&payload);
-    out.extend_from_slice(&strainmatch::checkpoint::fingerprint(&payload).to_le_bytes());
+    out.extend_from_slice(&strainmatch::checkpoint::checksum(&payload).to_le_bytes());
     out
 }
 
@@ -551,4 +551,24 @@ fn stage_state_bytes_keep_their_wire_format() {
     let encoded = postcard::to_allocvec(&now).unwrap();
     assert_eq!(encoded, postcard::to_allocvec(&Before { name: "front".into(), bytes }).unwrap());
     assert_eq!(postcard::from_bytes::<strainmatch::pipeline::StageState>(&encoded).unwrap(), now);
+}
+
+/// A file of the previous format (2: FNV-1a checksum, the same payload) still loads; a bad FNV checksum is
+/// still refused.
+#[test]
+fn a_format_2_checkpoint_still_loads() {
+    let (_, _, bytes) = mid_stream_checkpoint();
+    let payload = &bytes[20..bytes.len() - 8];
+    let mut old = b"SMSTATE\0".to_vec();
+    old.extend_from_slice(&2u32.to_le_bytes());
+    old.extend_from_slice(&(payload.len() as u64).to_le_bytes());
+    old.extend_from_slice(payload);
+    old.extend_from_slice(&strainmatch::checkpoint::fingerprint(payload).to_le_bytes());
+    assert_eq!(Checkpoint::from_bytes(&old, "s").unwrap(), Checkpoint::from_bytes(&bytes, "s").unwrap());
+    let n = old.len();
+    old[n - 1] ^= 1;
+    assert!(matches!(
+        Checkpoint::from_bytes(&old, "s"),
+        Err(strainmatch::checkpoint::CheckpointError::Checksum { .. })
+    ));
 }
