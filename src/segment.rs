@@ -12,7 +12,10 @@
 //!   reach back one frame), so a key frame whose active segments have all ended is final;
 //! - with `max_lag = unlimited` the key frames and graphs equal the batch definition over the whole sequence;
 //!   with a finite lag they equal it whenever every segment is at most `max_lag` frames long;
-//! - memory is O(triangles + live segments + pending key frames), never O(frames × triangles).
+//! - memory is O(triangles + live segments + pending key frames), never O(frames × triangles). A pending key
+//!   frame keeps its frame's triangle areas: its `ST` is the union of its segments' whole extents, which grow
+//!   after the frame, so any triangle's area may still be needed; a candidate that can no longer be a key
+//!   frame releases them.
 //!
 //! This module owns segment bookkeeping and key-frame decisions; it builds graphs with
 //! [`KeyFrameGraph::from_mask`] and knows nothing of strain or codebooks.
