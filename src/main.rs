@@ -139,6 +139,10 @@ pub(crate) fn progress_bar(total: u64, what: &str) -> ProgressBar {
             .progress_chars("=> "),
     );
     bar.set_prefix(what.to_string());
+    if !strainmatch::cluster::is_root() {
+        // In a cluster only worker 0 of process 0 shows progress (its own share).
+        bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
+    }
     bar
 }
 
