@@ -1,5 +1,7 @@
 //! The live commands, `watch` and `replay`: arguments, the state file and the library, then
 //! [`strainmatch::runtime::live`] with the live view ([`strainmatch::live_view`]) on the terminal.
+//! Several recordings or directories run together, one `live::run` per stream on a thread of the worker
+//! that owns it ([`strainmatch::cluster::streams`]), each with its own log and checkpoint.
 
 use std::fs;
 use std::path::{Path, PathBuf};
@@ -10,6 +12,8 @@ use anyhow::{Context, Result};
 use clap::Args;
 
 use strainmatch::checkpoint::{CheckpointStore, FileStore};
+use strainmatch::cluster::ClusterArgs;
+use strainmatch::cluster::streams::{StreamShape, owner};
 use strainmatch::codebook::Codebook;
 use strainmatch::config::Config;
 use strainmatch::events::Event;
@@ -46,13 +50,24 @@ pub(crate) struct LiveCommon {
     /// and write a new event log.
     #[arg(long)]
     restart: bool,
+    /// Each stream's events go to DIR/NAME.jsonl (NAME as the batch commands name recordings, `/` written
+    /// `-`); needed with more than one stream.
+    #[arg(long, value_name = "DIR", conflicts_with = "events")]
+    events_dir: Option<PathBuf>,
+    /// Each stream's state goes to DIR/NAME.state, with the cluster shape in DIR/cluster-shape.txt (a
+    /// state directory made with another --workers or other streams is refused).
+    #[arg(long, value_name = "DIR", conflicts_with = "state")]
+    state_dir: Option<PathBuf>,
+    #[command(flatten)]
+    cluster: ClusterArgs,
 }
 
 #[derive(Args)]
 pub(crate) struct LiveArgs {
-    /// The directory to follow (files already there are processed first, in order). SIGINT or SIGTERM
-    /// drains the pipeline and exits 0.
-    dir: PathBuf,
+    /// The directories to follow (files already there are processed first, in order), each its own
+    /// stream. SIGINT or SIGTERM drains every pipeline and exits 0.
+    #[arg(required = true)]
+    dirs: Vec<PathBuf>,
     #[command(flatten)]
     live: LiveCommon,
     #[command(flatten)]
@@ -62,8 +77,9 @@ pub(crate) struct LiveArgs {
 #[derive(Args)]
 pub(crate) struct ReplayArgs {
     /// A recording: a directory of frames, a .pc2 file (with a mesh of the same name beside it), or a
-    /// .gltf/.glb animation (FILE.gltf#ANIMATION or --animation).
-    seq: PathBuf,
+    /// .gltf/.glb animation (FILE.gltf#ANIMATION or --animation). Several run together, each its own stream.
+    #[arg(required = true)]
+    seqs: Vec<PathBuf>,
     /// Pace the replay at the recording's own rate.
     #[arg(long)]
     realtime: bool,
@@ -92,43 +108,43 @@ fn first_frame(path: &Path, config: &Config) -> Option<strainmatch::mesh::Frame>
 
 /// Runs a live command: checks its state file, opens the source after what the state holds, and streams
 /// events to the log (and the live view) until the source ends or a signal stops it.
+#[allow(clippy::too_many_arguments)]
 fn run_live(
     recording: &Path,
     args: &LiveCommon,
+    out: &StreamOutputs,
+    library: Option<(Arc<Codebook>, u64)>,
     config: &Config,
     stop_reading_on_shutdown: bool,
+    shutdown: Arc<AtomicBool>,
     open: impl FnOnce(Option<u64>, Arc<AtomicBool>) -> Result<Box<dyn FrameSource>>,
 ) -> Result<Outcome> {
-    if config.labels.sigma == strainmatch::config::SigmaPolicy::Global {
-        return Err(strainmatch::labels::LabelError::GlobalNeedsSequence.into());
-    }
-    let shutdown = strainmatch::sources::shutdown_on_signals()?;
     let name = fs::canonicalize(recording).unwrap_or_else(|_| recording.to_path_buf()).display().to_string();
     let mut stream = Stream::new(name, config);
     stream.capacity = args.capacity;
-    if let Some((codebook, fingerprint)) = load_library(args.library.as_deref())? {
+    if let Some((codebook, fingerprint)) = library {
         stream = stream.with_library(codebook, fingerprint);
     }
-    let mut store = args.state.as_ref().map(FileStore::new);
+    let mut store = out.state.as_ref().map(FileStore::new);
     let probe = store.is_some().then(|| first_frame(recording, config)).flatten();
     let start =
         live::start(&stream, store.as_mut().map(|s| s as &mut dyn CheckpointStore), probe.as_ref(), args.restart)?;
     if let Start::Ended(_) = start {
         eprintln!(
             "{}: this stream already ended; nothing to resume (--restart runs it again)",
-            args.state.as_deref().unwrap_or(Path::new("")).display()
+            out.state.as_deref().unwrap_or(Path::new("")).display()
         );
         return Ok(Outcome::clean());
     }
     let mut source = open(start.resume_after(), shutdown.clone())?;
     // The live view: on by default on a terminal. Its status line counts frames, so the chain emits frame
     // events for it; they go into the log only when events.frames asks for them.
-    let target = live_view::view_target(args.quiet, args.events.is_none(), stdout_is_terminal(), stderr_is_terminal());
+    let target = live_view::view_target(out.quiet, out.events.is_none(), stdout_is_terminal(), stderr_is_terminal());
     stream.frame_events = target.is_some();
     let mut console =
         Console::new(target.map(|t| (LiveView::new(false), t)), true, FrameTally::new(config.input.on_error));
     let log_frames = config.events.frames;
-    let mut sink = Inspect::new(JsonLines::new(args.events.as_deref()), |e: &Event| {
+    let mut sink = Inspect::new(JsonLines::new(out.events.as_deref()), |e: &Event| {
         console.event(e);
         log_frames || !matches!(e, Event::Frame { .. })
     });
@@ -150,19 +166,154 @@ fn run_live(
     Ok(console.finish())
 }
 
+/// Where one stream's events and state go, and whether it may show the live view.
+struct StreamOutputs {
+    events: Option<PathBuf>,
+    state: Option<PathBuf>,
+    quiet: bool,
+}
+
+/// The file name of stream `name` in an events or state directory.
+fn file_name(name: &str, extension: &str) -> String {
+    format!("{}.{extension}", name.replace('/', "-"))
+}
+
+/// Runs every recording of `paths` as its own stream: one alone exactly as always; several each on a
+/// thread of its owning worker (stream `i` on worker `i % workers`), with per-stream files in the events
+/// and state directories. `open(path, resume_after, shutdown)` opens a stream's source.
+fn run_streams(
+    paths: &[PathBuf],
+    args: &LiveCommon,
+    config: &Config,
+    stop_reading_on_shutdown: bool,
+    open: &(dyn Fn(&Path, Option<u64>, Arc<AtomicBool>) -> Result<Box<dyn FrameSource>> + Sync),
+) -> Result<Outcome> {
+    if config.labels.sigma == strainmatch::config::SigmaPolicy::Global {
+        return Err(strainmatch::labels::LabelError::GlobalNeedsSequence.into());
+    }
+    let cluster = &args.cluster;
+    let shape = cluster.shape(0)?;
+    if shape.processes > 1 {
+        anyhow::bail!(
+            "live commands run their streams in one process for now: give --workers, not --processes \
+             (docs/scaling.md, \"Many live streams\")"
+        );
+    }
+    if paths.len() > 1 && args.events_dir.is_none() {
+        anyhow::bail!("{} streams need --events-dir DIR (each stream's events go to DIR/NAME.jsonl)", paths.len());
+    }
+    if paths.len() > 1 && args.state.is_some() {
+        anyhow::bail!("{} streams need --state-dir DIR, not --state (each stream has its own state)", paths.len());
+    }
+    let library = load_library(args.library.as_deref())?;
+    let shutdown = strainmatch::sources::shutdown_on_signals()?;
+    let outputs: Vec<StreamOutputs> = if args.events_dir.is_none() && args.state_dir.is_none() {
+        vec![StreamOutputs { events: args.events.clone(), state: args.state.clone(), quiet: args.quiet }]
+    } else {
+        let named = strainmatch::names::resolve_paths(paths)?;
+        let names: Vec<String> = named.iter().map(|n| n.name.clone()).collect();
+        let mut files: Vec<String> = names.iter().map(|n| file_name(n, "")).collect();
+        files.sort();
+        if let Some(w) = files.windows(2).find(|w| w[0] == w[1]) {
+            anyhow::bail!("two streams would write the same files {}*; name their folders apart", w[0]);
+        }
+        for dir in [&args.events_dir, &args.state_dir].into_iter().flatten() {
+            fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        }
+        if let Some(dir) = &args.state_dir {
+            StreamShape::new(&names, shape.processes, shape.workers).check_or_write(dir, args.restart)?;
+        }
+        names
+            .iter()
+            .map(|n| StreamOutputs {
+                events: args.events_dir.as_ref().map(|d| d.join(file_name(n, "jsonl"))).or_else(|| args.events.clone()),
+                state: args.state_dir.as_ref().map(|d| d.join(file_name(n, "state"))).or_else(|| args.state.clone()),
+                quiet: args.quiet || paths.len() > 1,
+            })
+            .collect()
+    };
+    let one = |i: usize| -> Result<Outcome> {
+        let path = &paths[i];
+        let result = run_live(
+            path,
+            args,
+            &outputs[i],
+            library.clone(),
+            config,
+            stop_reading_on_shutdown,
+            shutdown.clone(),
+            |resume_after, shutdown| open(path, resume_after, shutdown),
+        );
+        if result.is_err() && paths.len() > 1 {
+            // One stream failed: the others drain, save their state and stop, as on SIGTERM.
+            shutdown.store(true, Ordering::Relaxed);
+        }
+        result.with_context(|| format!("stream {}", path.display()))
+    };
+    if paths.len() == 1 {
+        return one(0);
+    }
+    // Plain threads: worker w runs each of its streams on a thread of its own (a watch never ends, so a
+    // worker cannot take its streams one after another).
+    let workers = shape.workers;
+    let results: Vec<Result<Outcome>> = std::thread::scope(|scope| {
+        let handles: Vec<_> = (0..workers)
+            .map(|w| {
+                let one = &one;
+                scope.spawn(move || {
+                    std::thread::scope(|inner| {
+                        let mine: Vec<_> = (0..paths.len())
+                            .filter(|&i| owner(i, workers) == w)
+                            .map(|i| (i, inner.spawn(move || one(i))))
+                            .collect();
+                        mine.into_iter()
+                            .map(|(i, h)| (i, h.join().unwrap_or_else(|_| Err(anyhow::anyhow!("stream {i} panicked")))))
+                            .collect::<Vec<_>>()
+                    })
+                })
+            })
+            .collect();
+        let mut all: Vec<(usize, Result<Outcome>)> =
+            handles.into_iter().flat_map(|h| h.join().expect("worker threads only join streams")).collect();
+        all.sort_by_key(|(i, _)| *i);
+        all.into_iter().map(|(_, r)| r).collect()
+    });
+    let mut total = Outcome::clean();
+    let mut failed = None;
+    for r in results {
+        match r {
+            Ok(o) => {
+                total.frames_skipped += o.frames_skipped;
+                total.frames_missing += o.frames_missing;
+                total.stopped |= o.stopped;
+                total.sequences_skipped.extend(o.sequences_skipped);
+                total.sequences_truncated.extend(o.sequences_truncated);
+            }
+            Err(e) => {
+                eprintln!("strainmatch: error: {e:#}");
+                failed.get_or_insert(e);
+            }
+        }
+    }
+    match failed {
+        Some(e) => Err(e),
+        None => Ok(total),
+    }
+}
+
 pub(crate) fn cmd_watch(args: LiveArgs) -> Result<Outcome> {
     let config = args.config.load()?;
-    run_live(&args.dir, &args.live, &config, false, |resume_after, shutdown| {
-        let source = WatchSource::start(&args.dir, &config.input, &config.watch, shutdown, resume_after)?;
-        eprintln!("watching {} (SIGINT or SIGTERM to stop)", args.dir.display());
+    run_streams(&args.dirs, &args.live, &config, false, &|dir, resume_after, shutdown| {
+        let source = WatchSource::start(dir, &config.input, &config.watch, shutdown, resume_after)?;
+        eprintln!("watching {} (SIGINT or SIGTERM to stop)", dir.display());
         Ok(Box::new(source))
     })
 }
 
 pub(crate) fn cmd_replay(args: ReplayArgs) -> Result<Outcome> {
     let config = args.config.load()?;
-    run_live(&args.seq, &args.live, &config, true, |resume_after, _| {
-        let mut source = ReplaySource::open(&args.seq, &config.input, resume_after)?;
+    run_streams(&args.seqs, &args.live, &config, true, &|seq, resume_after, _| {
+        let mut source = ReplaySource::open(seq, &config.input, resume_after)?;
         if args.realtime {
             source = source.with_pacing(Box::new(SystemClock::new()));
         }

@@ -16,6 +16,7 @@
 //! call [`map_indexed`] where they used to call rayon.
 
 pub mod net;
+pub mod streams;
 
 use std::cell::{Cell, RefCell};
 use std::path::PathBuf;
