@@ -173,6 +173,9 @@ struct StreamOutputs {
     quiet: bool,
 }
 
+/// Opens a stream's source: `(recording, resume_after, shutdown)`.
+type OpenSource<'a> = dyn Fn(&Path, Option<u64>, Arc<AtomicBool>) -> Result<Box<dyn FrameSource>> + Sync + 'a;
+
 /// The file name of stream `name` in an events or state directory.
 fn file_name(name: &str, extension: &str) -> String {
     format!("{}.{extension}", name.replace('/', "-"))
@@ -186,7 +189,7 @@ fn run_streams(
     args: &LiveCommon,
     config: &Config,
     stop_reading_on_shutdown: bool,
-    open: &(dyn Fn(&Path, Option<u64>, Arc<AtomicBool>) -> Result<Box<dyn FrameSource>> + Sync),
+    open: &OpenSource<'_>,
 ) -> Result<Outcome> {
     if config.labels.sigma == strainmatch::config::SigmaPolicy::Global {
         return Err(strainmatch::labels::LabelError::GlobalNeedsSequence.into());
