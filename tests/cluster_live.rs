@@ -1,7 +1,8 @@
 //! Many live streams through the real binary: `replay A B C --events-dir D` at 1 and 2 workers gives, per
 //! stream, the byte-identical log of that stream replayed alone; with `--state-dir`, killed with SIGKILL
 //! and restarted, every stream's log equals the uninterrupted one; and a state directory made with another
-//! cluster shape is refused with a clear error.
+//! cluster shape is refused with a clear error; `watch` of several directories gives each stream the log
+//! of its replay alone.
 
 use std::fs;
 use std::path::{Path, PathBuf};
@@ -149,4 +150,39 @@ fn a_state_directory_made_with_another_shape_is_refused() {
     assert!(err.contains("--restart"), "{err}");
     assert!(with("1", &["--restart"]).status.success());
     assert!(with("1", &[]).status.success(), "the shape written by --restart is accepted");
+}
+
+fn frame_events(bytes: &[u8]) -> usize {
+    String::from_utf8_lossy(bytes).lines().filter(|l| l.contains(r#""type":"frame","#)).count()
+}
+
+#[test]
+fn watching_several_directories_gives_each_stream_its_replay_log() {
+    let tmp = tempfile::tempdir().unwrap();
+    let seqs = recordings(tmp.path(), 20, 8);
+    let reference = alone(tmp.path(), &seqs);
+    let events = tmp.path().join("events");
+    let mut args = vec!["watch"];
+    args.extend(seqs.iter().map(|p| s(p)));
+    args.extend(["--events-dir", s(&events), "--workers", "2"]);
+    args.extend(COMMON);
+    let mut child = Command::new(BIN).args(&args).stdout(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap();
+    let stderr = child.stderr.take().unwrap();
+    let mut lines = std::io::BufRead::lines(std::io::BufReader::new(stderr));
+    let mut watching = 0;
+    while watching < seqs.len() {
+        match lines.next() {
+            Some(Ok(l)) => watching += l.starts_with("watching ") as usize,
+            other => panic!("watch ended before watching every directory: {other:?}"),
+        }
+    }
+    std::thread::spawn(move || for _ in lines {});
+    let start = std::time::Instant::now();
+    while logs(&events, &seqs).iter().zip(&reference).any(|(a, b)| frame_events(a) < frame_events(b)) {
+        assert!(start.elapsed() < Duration::from_secs(60), "watch did not process every frame");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    assert!(Command::new("kill").args(["-TERM", &child.id().to_string()]).status().unwrap().success());
+    assert!(child.wait().unwrap().success(), "SIGTERM drains every stream and exits 0");
+    assert_eq!(logs(&events, &seqs), reference);
 }
