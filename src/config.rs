@@ -660,7 +660,8 @@ pub enum Preset {
     /// `ged.normalize = "none"`, `ged.refine = "none"` (plain bipartite paths), `alignment.symbols =
     /// "clusters"` (k-means labels), `alignment.normalize = "geometric"` (ρ = δAB/√(δAA·δBB)),
     /// `codebook.mode = "library"` (one codebook, as for the paper's similarity matrix), `labels.smoothing
-    /// = 0`. DESIGN's own documented choices stay as they are (σ `running`, the noise floor, `max_lag`
+    /// = 0`, `codebook.prototype_cap = 0` (every training graph a prototype, measured directly), `metric =
+    /// "paper"`. DESIGN's own documented choices stay as they are (σ `running`, the noise floor, `max_lag`
     /// 32, `relabel_cost` 1); their paper values are one key away each (`labels.sigma = "global"`,
     /// `segments.min_triangles = 0`, `segments.min_frames = 1`, `segments.max_lag = "unlimited"`,
     /// `ged.relabel_cost = 0`).
@@ -690,6 +691,7 @@ impl Preset {
                 ("alignment.normalize", "\"geometric\""),
                 ("codebook.mode", "\"library\""),
                 ("labels.smoothing", "0"),
+                ("codebook.prototype_cap", "0"),
                 ("metric", "\"paper\""),
             ],
         }

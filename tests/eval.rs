@@ -103,6 +103,7 @@ fn preset_paper_sets_the_paper_keys_and_explicit_keys_still_win() {
     assert_eq!(paper.alignment.normalize.to_string(), "geometric");
     assert_eq!(paper.codebook.mode.to_string(), "library");
     assert_eq!(paper.labels.smoothing, 0);
+    assert_eq!(paper.codebook.prototype_cap, 0, "the paper measures every training graph directly");
     assert_eq!(paper.metric.to_string(), "paper");
     // DESIGN's documented defaults stay.
     assert_eq!(paper.labels.sigma, d.labels.sigma);
