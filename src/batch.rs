@@ -318,11 +318,7 @@ pub fn segment_sequence_with(
     })?;
     let mut pipeline = pipeline;
     if let Some(codebook) = library {
-        // Matched as a live run is: key-frame matches under metric paper, per-frame ones otherwise.
-        if config.metric != Metric::Paper {
-            pipeline.set_frame_matcher(frame_matcher(&codebook, config)?);
-        }
-        pipeline.set_codebook(codebook)?;
+        match_library(&mut pipeline, codebook, config)?;
     }
     let inputs = early
         .into_iter()
@@ -421,6 +417,41 @@ pub enum SignatureLibraryError {
         /// The run's.
         run: String,
     },
+}
+
+/// Why a stream cannot be matched against a library (see [`match_library`]).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum LibraryMatchError {
+    /// The codebook does not suit the `[alignment]` and `[matching]` settings.
+    #[error(transparent)]
+    Align(#[from] AlignError),
+    /// The library's signatures do not suit the `[signature]` settings.
+    #[error(transparent)]
+    Signatures(#[from] SignatureLibraryError),
+}
+
+impl From<LibraryMatchError> for BatchError {
+    fn from(e: LibraryMatchError) -> Self {
+        match e {
+            LibraryMatchError::Align(e) => BatchError::Align(e),
+            LibraryMatchError::Signatures(e) => BatchError::Signatures(e),
+        }
+    }
+}
+
+/// Matches `pipeline`'s stream against `codebook` as every command does (live, `segment --library`, the
+/// demo): codebook labels on the key frames, and, unless the metric is `paper`, the per-frame signature
+/// matcher (whose `match` events then replace the key-frame ones).
+pub fn match_library(
+    pipeline: &mut Pipeline,
+    codebook: Arc<Codebook>,
+    config: &Config,
+) -> Result<(), LibraryMatchError> {
+    if config.metric != Metric::Paper {
+        pipeline.set_frame_matcher(frame_matcher(&codebook, config)?);
+    }
+    pipeline.set_codebook(codebook)?;
+    Ok(())
 }
 
 /// The per-frame matcher over a library's signatures, for `config` (metric `signature` or `fused`).

@@ -154,12 +154,7 @@ pub fn run_demo(config: &Config, on_event: &mut dyn FnMut(&Event)) -> Result<Dem
     let topology = Topology::new(live.frames[0].len(), live.faces.clone())
         .map_err(|error| BatchError::Topology { path: "demo live sequence".into(), error })?;
     let mut pipeline = Pipeline::new(&topology, config)?;
-    pipeline.set_codebook(codebook.clone())?;
-    if config.metric != crate::config::Metric::Paper {
-        let matcher = crate::batch::frame_matcher(&codebook, config)
-            .map_err(|e| BatchError::NoFrames(format!("demo library: {e}")))?;
-        pipeline.set_frame_matcher(matcher);
-    }
+    crate::batch::match_library(&mut pipeline, codebook.clone(), config)?;
     let inputs = inputs_from_positions("live", &live.frames, config.input.fps);
     let mut live_events = Vec::new();
     pipeline.run_threaded(inputs.collect::<Vec<_>>(), 8, |e| {

@@ -16,10 +16,10 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use crate::align::AlignError;
-use crate::batch::SignatureLibraryError;
+use crate::batch::{LibraryMatchError, SignatureLibraryError};
 use crate::checkpoint::{Binding, Checkpoint, CheckpointError, CheckpointStore, StreamIdentity};
 use crate::codebook::Codebook;
-use crate::config::{Config, Metric};
+use crate::config::Config;
 use crate::mesh::{Frame, Topology, TopologyError};
 use crate::pipeline::{
     Chain, Ending, Input, Pipeline, PipelineError, RunOptions, StageSettings, StandardChain, run_inline, run_threaded,
@@ -106,10 +106,10 @@ impl<'a> Stream<'a> {
         settings.segments.frame_events |= self.frame_events;
         let mut pipeline = Pipeline::from_settings(topology, &settings)?;
         if let Some((codebook, _)) = &self.library {
-            pipeline.set_codebook(codebook.clone()).map_err(LiveError::Library)?;
-            if self.config.metric != Metric::Paper {
-                pipeline.set_frame_matcher(crate::batch::frame_matcher(codebook, self.config)?);
-            }
+            crate::batch::match_library(&mut pipeline, codebook.clone(), self.config).map_err(|e| match e {
+                LibraryMatchError::Align(e) => LiveError::Library(e),
+                LibraryMatchError::Signatures(e) => LiveError::Signatures(e),
+            })?;
         }
         Ok(pipeline.into_chain())
     }
