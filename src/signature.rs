@@ -120,7 +120,7 @@ pub fn signature_of(strain: &[f64], areas: &[f64], scale: f64, bins: &Bins, scra
 }
 
 /// The signature stage: a frame's positions and strain in, its signature out.
-#[derive(Debug, Clone, Serialize, Deserialize)]
+#[derive(Debug, Clone)]
 pub struct SignatureStage {
     bins: Bins,
     running_speed: bool,
@@ -138,13 +138,9 @@ pub struct SignatureStage {
     strain_area: f64,
     area: f64,
     frames: u64,
-    #[serde(skip)]
     values: Vec<f64>,
-    #[serde(skip)]
     smooth_scratch: Vec<f64>,
-    #[serde(skip)]
     lag_areas: Vec<f64>,
-    #[serde(skip)]
     bin_scratch: Vec<u32>,
 }
 
