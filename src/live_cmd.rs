@@ -13,7 +13,8 @@ use clap::Args;
 
 use strainmatch::checkpoint::{CheckpointStore, FileStore};
 use strainmatch::cluster::ClusterArgs;
-use strainmatch::cluster::streams::{StreamShape, owner};
+use strainmatch::cluster::live::{ClientFactory, ShardSpec};
+use strainmatch::cluster::streams::StreamShape;
 use strainmatch::codebook::Codebook;
 use strainmatch::config::Config;
 use strainmatch::events::Event;
@@ -66,8 +67,14 @@ pub(crate) struct LiveCommon {
 pub(crate) struct LiveArgs {
     /// The directories to follow (files already there are processed first, in order), each its own
     /// stream. SIGINT or SIGTERM drains every pipeline and exits 0.
-    #[arg(required = true)]
+    #[arg(required_unless_present = "streams_in")]
     dirs: Vec<PathBuf>,
+    /// A directory of stream directories: each subdirectory of DIR (in name order; hidden ones and symbolic
+    /// links are left out) is a stream, after the DIRS given. The set is fixed at start: a subdirectory
+    /// made later is not followed until the next start (which the state directory's shape check refuses
+    /// unless --restart, as any other change of streams).
+    #[arg(long, value_name = "DIR")]
+    streams_in: Option<PathBuf>,
     #[command(flatten)]
     live: LiveCommon,
     #[command(flatten)]
@@ -117,11 +124,13 @@ fn run_live(
     config: &Config,
     stop_reading_on_shutdown: bool,
     shutdown: Arc<AtomicBool>,
+    shards: Option<ClientFactory>,
     open: impl FnOnce(Option<u64>, Arc<AtomicBool>) -> Result<Box<dyn FrameSource>>,
 ) -> Result<Outcome> {
     let name = fs::canonicalize(recording).unwrap_or_else(|_| recording.to_path_buf()).display().to_string();
     let mut stream = Stream::new(name, config);
     stream.capacity = args.capacity;
+    stream.shards = shards;
     if let Some((codebook, fingerprint)) = library {
         stream = stream.with_library(codebook, fingerprint);
     }
@@ -194,14 +203,8 @@ fn run_streams(
     if config.labels.sigma == strainmatch::config::SigmaPolicy::Global {
         return Err(strainmatch::labels::LabelError::GlobalNeedsSequence.into());
     }
-    let cluster = &args.cluster;
-    let shape = cluster.shape(0)?;
-    if shape.processes > 1 {
-        anyhow::bail!(
-            "live commands run their streams in one process for now: give --workers, not --processes \
-             (docs/scaling.md, \"Many live streams\")"
-        );
-    }
+    let argv: Vec<String> = std::env::args().collect();
+    let shape = args.cluster.shape(strainmatch::cluster::job_digest(&argv))?;
     if paths.len() > 1 && args.events_dir.is_none() {
         anyhow::bail!("{} streams need --events-dir DIR (each stream's events go to DIR/NAME.jsonl)", paths.len());
     }
@@ -235,7 +238,7 @@ fn run_streams(
             })
             .collect()
     };
-    let one = |i: usize| -> Result<Outcome> {
+    let one = |i: usize, shards: Option<ClientFactory>| -> Result<Outcome> {
         let path = &paths[i];
         let result = run_live(
             path,
@@ -245,6 +248,7 @@ fn run_streams(
             config,
             stop_reading_on_shutdown,
             shutdown.clone(),
+            shards,
             |resume_after, shutdown| open(path, resume_after, shutdown),
         );
         if result.is_err() && paths.len() > 1 {
@@ -253,34 +257,30 @@ fn run_streams(
         }
         result.with_context(|| format!("stream {}", path.display()))
     };
-    if paths.len() == 1 {
-        return one(0);
+    if shape.is_single() && paths.len() == 1 {
+        return one(0, None);
     }
-    // Plain threads: worker w runs each of its streams on a thread of its own (a watch never ends, so a
-    // worker cannot take its streams one after another).
-    let workers = shape.workers;
-    let results: Vec<Result<Outcome>> = std::thread::scope(|scope| {
-        let handles: Vec<_> = (0..workers)
-            .map(|w| {
-                let one = &one;
-                scope.spawn(move || {
-                    std::thread::scope(|inner| {
-                        let mine: Vec<_> = (0..paths.len())
-                            .filter(|&i| owner(i, workers) == w)
-                            .map(|i| (i, inner.spawn(move || one(i))))
-                            .collect();
-                        mine.into_iter()
-                            .map(|(i, h)| (i, h.join().unwrap_or_else(|_| Err(anyhow::anyhow!("stream {i} panicked")))))
-                            .collect::<Vec<_>>()
-                    })
-                })
+    // On a cluster the library's references are sharded across the workers (when there is per-frame
+    // matching to share); each stream runs on a thread of its own in the process of its owner worker (a
+    // watch never ends, so a worker cannot take its streams one after another).
+    let spec = match &library {
+        Some((codebook, _)) if !shape.is_single() && config.metric != strainmatch::config::Metric::Paper => {
+            Some(ShardSpec {
+                references: strainmatch::batch::signature_references(codebook, config)?,
+                decay: config.signature.live_decay,
             })
-            .collect();
-        let mut all: Vec<(usize, Result<Outcome>)> =
-            handles.into_iter().flat_map(|h| h.join().expect("worker threads only join streams")).collect();
-        all.sort_by_key(|(i, _)| *i);
-        all.into_iter().map(|(_, r)| r).collect()
-    });
+        }
+        _ => None,
+    };
+    let (results, summary) = strainmatch::cluster::live::run_streams(&shape, spec, paths.len(), one)?;
+    for (worker, requests, answers) in &summary.workers {
+        eprintln!(
+            "cluster worker {worker} of {}: live, {requests} request bytes and {answers} answer bytes sent to other \
+             workers",
+            shape.peers()
+        );
+    }
+    let results: Vec<Result<Outcome>> = results.into_iter().map(|(_, r)| r).collect();
     let mut total = Outcome::clean();
     let mut failed = None;
     for r in results {
@@ -304,9 +304,31 @@ fn run_streams(
     }
 }
 
+/// The subdirectories of `root` that are streams: real directories (not followed through a symbolic
+/// link), not hidden, in name order.
+fn stream_dirs(root: &Path) -> Result<Vec<PathBuf>> {
+    let mut dirs = Vec::new();
+    for entry in fs::read_dir(root).with_context(|| format!("reading the stream directories in {}", root.display()))? {
+        let entry = entry.with_context(|| format!("reading {}", root.display()))?;
+        let hidden = entry.file_name().to_string_lossy().starts_with('.');
+        if !hidden && entry.file_type().is_ok_and(|t| t.is_dir()) {
+            dirs.push(entry.path());
+        }
+    }
+    dirs.sort();
+    if dirs.is_empty() {
+        anyhow::bail!("{}: no stream directory in it (--streams-in wants one subdirectory per stream)", root.display());
+    }
+    Ok(dirs)
+}
+
 pub(crate) fn cmd_watch(args: LiveArgs) -> Result<Outcome> {
     let config = args.config.load()?;
-    run_streams(&args.dirs, &args.live, &config, false, &|dir, resume_after, shutdown| {
+    let mut dirs = args.dirs.clone();
+    if let Some(root) = &args.streams_in {
+        dirs.extend(stream_dirs(root)?);
+    }
+    run_streams(&dirs, &args.live, &config, false, &|dir, resume_after, shutdown| {
         let source = WatchSource::start(dir, &config.input, &config.watch, shutdown, resume_after)?;
         eprintln!("watching {} (SIGINT or SIGTERM to stop)", dir.display());
         Ok(Box::new(source))

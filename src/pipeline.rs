@@ -21,7 +21,7 @@ use std::thread::Scope;
 use crossbeam_channel::{Receiver, bounded};
 use serde::{Deserialize, Serialize};
 
-use crate::align::frame_match::FrameMatcher;
+use crate::align::frame_match::{FrameMatcher, FrameMatcherState};
 use crate::align::live::{LiveMatcher, LiveReference};
 use crate::align::{AlignError, Scoring, Symbol};
 use crate::codebook::{Codebook, ReferenceSequence};
@@ -904,7 +904,7 @@ impl Stage for Labeler {
 }
 
 /// Segments, key frames and per-frame events; the end-of-stream summary.
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub struct SegmentStage {
     segmenter: Segmenter,
     frame_events: bool,
@@ -944,7 +944,7 @@ struct SegmentStageState {
     segmenter: crate::segment::SegmenterState,
     errors: u64,
     /// The per-frame matcher's alignments (its references come from the library, not the checkpoint).
-    frame_matcher: Option<FrameMatcher>,
+    frame_matcher: Option<FrameMatcherState>,
 }
 
 impl Stage for SegmentStage {
@@ -993,7 +993,7 @@ impl Stage for SegmentStage {
         encode_state(&SegmentStageState {
             segmenter: self.segmenter.state(),
             errors: self.errors,
-            frame_matcher: self.frame_matcher.clone(),
+            frame_matcher: self.frame_matcher.as_ref().map(FrameMatcher::state),
         })
     }
 
@@ -1260,7 +1260,7 @@ impl From<&Config> for StageSettings {
 pub type StandardChain = Then<Then<Then<Node<FrontStage>, Node<Labeler>>, Node<SegmentStage>>, Node<PostStage>>;
 
 /// The standard stages, before they are chained (batch jobs insert taps between them).
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub struct Pipeline {
     /// Frame checks and strain.
     pub front: FrontStage,
@@ -1319,6 +1319,18 @@ impl Pipeline {
     /// each frame's segment events.
     pub fn set_frame_matcher(&mut self, matcher: FrameMatcher) {
         self.segments.frame_matcher = Some(matcher);
+    }
+
+    /// Moves the per-frame matcher's alignments to `remote` (the reference shards of a cluster); the events
+    /// stay the same. Returns whether there was a per-frame matcher to move.
+    pub fn share_frame_matcher(&mut self, remote: Box<dyn crate::align::frame_match::RemoteScores>) -> bool {
+        match self.segments.frame_matcher.take() {
+            Some(m) => {
+                self.segments.frame_matcher = Some(m.with_remote(remote));
+                true
+            }
+            None => false,
+        }
     }
 
     /// The stages as one chain.

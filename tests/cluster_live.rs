@@ -1,13 +1,17 @@
 //! Many live streams through the real binary: `replay A B C --events-dir D` at 1 and 2 workers gives, per
-//! stream, the byte-identical log of that stream replayed alone; with `--state-dir`, killed with SIGKILL
-//! and restarted, every stream's log equals the uninterrupted one; and a state directory made with another
-//! cluster shape is refused with a clear error; `watch` of several directories gives each stream the log
-//! of its replay alone.
+//! stream, the byte-identical log of that stream replayed alone; so does matching against a library whose
+//! references are sharded across 2 and 3 worker threads and across 2 processes over localhost; with
+//! `--state-dir`, killed with SIGKILL and restarted, every stream's log equals the uninterrupted one, also
+//! when one process of a cluster is killed (its peer stops within a bounded time with a clear error, and
+//! the restarted cluster resumes from the checkpoints); a state directory made with another cluster shape
+//! is refused with a clear error; `watch` of several directories (or of a directory of stream
+//! directories) gives each stream the log of its replay alone.
 
 use std::fs;
+use std::net::TcpListener;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
-use std::time::Duration;
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
 
 use strainmatch::rng::SplitMix64;
 use strainmatch::synth::{MotionKind, MotionParams, generate};
@@ -38,6 +42,81 @@ fn recordings(root: &Path, frames: usize, around: usize) -> Vec<PathBuf> {
             dir
         })
         .collect()
+}
+
+/// A library of the recordings and two more motions (so that each of 2 or 3 shards holds references).
+fn library(root: &Path, seqs: &[PathBuf]) -> PathBuf {
+    let mut refs: Vec<PathBuf> = seqs.to_vec();
+    for (name, kind) in [("middle", MotionKind::BendMiddle), ("rigid", MotionKind::Rigid)] {
+        let params = MotionParams { frames: 30, speed: 2.0, around: 10, rings: 21, ..Default::default() };
+        let seq = generate(kind, &params);
+        let dir = root.join("refs").join(name);
+        strainmatch::io::write_obj_frames(&dir, &seq.faces, &seq.frames).unwrap();
+        refs.push(dir);
+    }
+    let lib = root.join("lib.json");
+    let mut args = vec!["library", "build"];
+    args.extend(refs.iter().map(|p| s(p)));
+    args.extend(["-o", s(&lib)]);
+    ok(&args);
+    lib
+}
+
+/// Each recording replayed alone, matched against `lib`, into `root/alone-lib/NAME.jsonl`.
+fn alone_matched(root: &Path, seqs: &[PathBuf], lib: &Path) -> Vec<Vec<u8>> {
+    let dir = root.join("alone-lib");
+    fs::create_dir_all(&dir).unwrap();
+    seqs.iter()
+        .map(|seq| {
+            let out = dir.join(format!("{}.jsonl", seq.file_name().unwrap().to_str().unwrap()));
+            let mut args = vec!["replay", s(seq), "-o", s(&out), "--library", s(lib)];
+            args.extend(COMMON);
+            ok(&args);
+            let bytes = fs::read(&out).unwrap();
+            assert!(String::from_utf8_lossy(&bytes).contains(r#""type":"match""#), "the log has matches");
+            bytes
+        })
+        .collect()
+}
+
+fn free_ports(n: usize) -> Vec<u16> {
+    let listeners: Vec<TcpListener> = (0..n).map(|_| TcpListener::bind("127.0.0.1:0").unwrap()).collect();
+    listeners.iter().map(|l| l.local_addr().unwrap().port()).collect()
+}
+
+/// Waits at most `limit` for `child`; kills it and fails the test after that.
+fn wait_bounded(mut child: Child, limit: Duration) -> Output {
+    let start = Instant::now();
+    loop {
+        if child.try_wait().unwrap().is_some() {
+            return child.wait_with_output().unwrap();
+        }
+        if start.elapsed() > limit {
+            child.kill().ok();
+            let out = child.wait_with_output().unwrap();
+            panic!("process still running after {limit:?}: {}", String::from_utf8_lossy(&out.stderr));
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// Starts process `process` of a 2-process cluster described by `hosts`, running `args`.
+fn spawn_process(args: &[&str], hosts: &Path, process: usize) -> Child {
+    Command::new(BIN)
+        .args(args)
+        .args(["--processes", "2", "--process", &process.to_string(), "--hostfile", s(hosts)])
+        .args(["--connect-timeout", "20"])
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+fn hostfile(dir: &Path) -> PathBuf {
+    let hosts = dir.join("hosts");
+    fs::write(&hosts, free_ports(2).iter().map(|p| format!("127.0.0.1:{p}\n")).collect::<String>()).unwrap();
+    hosts
 }
 
 fn run(args: &[&str]) -> Output {
@@ -99,14 +178,99 @@ fn several_streams_at_one_and_two_workers_give_each_stream_its_log_alone() {
 }
 
 #[test]
+fn sharded_references_on_two_and_three_workers_and_two_processes_give_each_stream_its_log_alone() {
+    let tmp = tempfile::tempdir().unwrap();
+    let seqs = recordings(tmp.path(), 30, 10);
+    let lib = library(tmp.path(), &seqs);
+    let reference = alone_matched(tmp.path(), &seqs, &lib);
+    for workers in ["2", "3"] {
+        let events = tmp.path().join(format!("events-{workers}"));
+        let mut args = vec!["replay"];
+        args.extend(seqs.iter().map(|p| s(p)));
+        args.extend(["--library", s(&lib), "--events-dir", s(&events), "--workers", workers]);
+        args.extend(COMMON);
+        let o = run(&args);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        // The references were sharded: every worker answered the others.
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(stderr.matches("answer bytes").count(), workers.parse::<usize>().unwrap(), "{stderr}");
+        assert_eq!(logs(&events, &seqs), reference, "{workers} workers");
+    }
+    // One stream alone on 2 workers: its references are split all the same.
+    let events = tmp.path().join("events-one");
+    let mut args = vec!["replay", s(&seqs[1]), "--library", s(&lib), "--events-dir", s(&events), "--workers", "2"];
+    args.extend(COMMON);
+    ok(&args);
+    assert_eq!(logs(&events, &seqs[1..2]), reference[1..2]);
+    // Two processes over localhost, each writing the logs of its own streams into the same directory.
+    let events = tmp.path().join("events-2p");
+    let hosts = hostfile(tmp.path());
+    let mut args = vec!["replay"];
+    args.extend(seqs.iter().map(|p| s(p)));
+    args.extend(["--library", s(&lib), "--events-dir", s(&events)]);
+    args.extend(COMMON);
+    let children: Vec<Child> = (0..2).map(|p| spawn_process(&args, &hosts, p)).collect();
+    for child in children {
+        let o = wait_bounded(child, Duration::from_secs(60));
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    assert_eq!(logs(&events, &seqs), reference, "2 processes");
+}
+
+#[test]
+fn a_killed_process_stops_its_peer_and_the_restarted_cluster_resumes_every_log() {
+    let tmp = tempfile::tempdir().unwrap();
+    let seqs = recordings(tmp.path(), 40, 12);
+    let lib = library(tmp.path(), &seqs);
+    let reference = alone_matched(tmp.path(), &seqs, &lib);
+    let events = tmp.path().join("events");
+    let state = tmp.path().join("state");
+    let mut args = vec!["replay", "--realtime"];
+    args.extend(seqs.iter().map(|p| s(p)));
+    args.extend(["--library", s(&lib), "--events-dir", s(&events), "--state-dir", s(&state)]);
+    args.extend(COMMON);
+    let mut rng = SplitMix64::new(5);
+    let (mut partial, mut lost) = (0, 0);
+    for round in 0..2 {
+        let hosts = hostfile(tmp.path());
+        let mut children: Vec<Child> = (0..2).map(|p| spawn_process(&args, &hosts, p)).collect();
+        // At 30 frames per second the streams take 1.3 to 1.8 s: kill one process in the middle.
+        std::thread::sleep(Duration::from_millis(500 + rng.below(600)));
+        let victim = round % 2;
+        children[victim].kill().unwrap();
+        children[victim].wait().unwrap();
+        let survivor = children.remove(1 - victim);
+        let o = wait_bounded(survivor, Duration::from_secs(20));
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        if !o.status.success() {
+            lost += 1;
+            assert!(stderr.contains("lost a peer process") && stderr.contains("resume"), "{stderr}");
+            assert!(!stderr.contains("panicked"), "a clear error, not panics: {stderr}");
+        }
+        let now = logs(&events, &seqs);
+        partial += now.iter().zip(&reference).any(|(a, b)| a.len() < b.len()) as usize;
+    }
+    assert!(partial >= 1, "no kill landed mid-stream");
+    assert!(lost >= 1, "the survivor never noticed its lost peer");
+    let hosts = hostfile(tmp.path());
+    let children: Vec<Child> = (0..2).map(|p| spawn_process(&args, &hosts, p)).collect();
+    for child in children {
+        let o = wait_bounded(child, Duration::from_secs(60));
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    assert_eq!(logs(&events, &seqs), reference, "after {partial} mid-stream kills");
+}
+
+#[test]
 fn streams_killed_and_restarted_from_their_state_directory_give_the_uninterrupted_logs() {
     let tmp = tempfile::tempdir().unwrap();
     // Large enough that the run takes a few hundred milliseconds, so that kills land mid-stream.
     let seqs = recordings(tmp.path(), 50, 32);
-    let reference = alone(tmp.path(), &seqs);
+    let lib = library(tmp.path(), &seqs);
+    let reference = alone_matched(tmp.path(), &seqs, &lib);
     let events = tmp.path().join("events");
     let state = tmp.path().join("state");
-    let mut args = vec!["replay"];
+    let mut args = vec!["replay", "--library", s(&lib)];
     args.extend(seqs.iter().map(|p| s(p)));
     args.extend(["--events-dir", s(&events), "--state-dir", s(&state), "--workers", "2"]);
     args.extend(COMMON);
@@ -166,7 +330,40 @@ fn watching_several_directories_gives_each_stream_its_replay_log() {
     args.extend(seqs.iter().map(|p| s(p)));
     args.extend(["--events-dir", s(&events), "--workers", "2"]);
     args.extend(COMMON);
-    let mut child = Command::new(BIN).args(&args).stdout(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap();
+    watch_until_every_frame_then_stop(&args, &events, &seqs, &reference);
+}
+
+#[test]
+fn watching_a_directory_of_stream_directories_on_sharded_references_gives_each_stream_its_replay_log() {
+    let tmp = tempfile::tempdir().unwrap();
+    let root = tmp.path().join("stations");
+    let seqs = recordings(&root, 20, 8);
+    // Neither a hidden directory nor a file is a stream.
+    fs::create_dir_all(root.join(".cache")).unwrap();
+    fs::write(root.join("notes.txt"), "not a stream").unwrap();
+    let lib = library(tmp.path(), &seqs);
+    let reference = alone_matched(tmp.path(), &seqs, &lib);
+    let events = tmp.path().join("events");
+    let mut args = vec!["watch", "--streams-in", s(&root), "--library", s(&lib)];
+    args.extend(["--events-dir", s(&events), "--workers", "2"]);
+    args.extend(COMMON);
+    // The streams go in name order: both, twist, bend... whatever the order, each log is its stream's.
+    watch_until_every_frame_then_stop(&args, &events, &seqs, &reference);
+    let empty = tmp.path().join("empty");
+    fs::create_dir_all(&empty).unwrap();
+    let o = run(&["watch", "--streams-in", s(&empty), "--events-dir", s(&events)]);
+    assert!(!o.status.success());
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("no stream directory"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
+/// Runs `watch` with `args` until every stream's log has the frames of `reference`, stops it with SIGTERM,
+/// and compares the logs.
+fn watch_until_every_frame_then_stop(args: &[&str], events: &Path, seqs: &[PathBuf], reference: &[Vec<u8>]) {
+    let mut child = Command::new(BIN).args(args).stdout(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap();
     let stderr = child.stderr.take().unwrap();
     let mut lines = std::io::BufRead::lines(std::io::BufReader::new(stderr));
     let mut watching = 0;
@@ -178,11 +375,11 @@ fn watching_several_directories_gives_each_stream_its_replay_log() {
     }
     std::thread::spawn(move || for _ in lines {});
     let start = std::time::Instant::now();
-    while logs(&events, &seqs).iter().zip(&reference).any(|(a, b)| frame_events(a) < frame_events(b)) {
+    while logs(events, seqs).iter().zip(reference).any(|(a, b)| frame_events(a) < frame_events(b)) {
         assert!(start.elapsed() < Duration::from_secs(60), "watch did not process every frame");
         std::thread::sleep(Duration::from_millis(20));
     }
     assert!(Command::new("kill").args(["-TERM", &child.id().to_string()]).status().unwrap().success());
     assert!(child.wait().unwrap().success(), "SIGTERM drains every stream and exits 0");
-    assert_eq!(logs(&events, &seqs), reference);
+    assert_eq!(logs(events, seqs), reference);
 }

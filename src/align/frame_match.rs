@@ -106,12 +106,132 @@ unsafe fn distances_avx2(data: &[u8], len: usize, signature: &[u8], sq: &mut [u3
     distances_body(data, len, signature, sq, out)
 }
 
-/// The per-frame matcher.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct FrameMatcher {
-    /// The references (not checkpointed: they come from the library file, see [`FrameMatcher::restore`]).
-    #[serde(skip)]
+/// The alignments of some of a library's references (all of them, or one worker's shard) and their scores
+/// for each live frame.
+///
+/// A shard holds the references `first, first + stride, first + 2·stride, …` (worker `w` of `P` holds
+/// `w, w + P, …`; the whole library is `first = 0, stride = 1`), so the same code scores a library on one
+/// worker or spread over many ([`crate::cluster::live`]).
+#[derive(Debug, Clone)]
+pub struct ShardScorer {
     references: Arc<Vec<SignatureReference>>,
+    first: usize,
+    stride: usize,
+    states: Vec<LiveSubsequence>,
+    pushed: u64,
+    sq: Vec<u32>,
+    dist: Vec<f64>,
+}
+
+impl ShardScorer {
+    /// Fresh alignments, forgetting by `decay` per frame, for the references `first, first + stride, …`.
+    pub fn new(references: Arc<Vec<SignatureReference>>, first: usize, stride: usize, decay: f64) -> Self {
+        let stride = stride.max(1);
+        let states =
+            references.iter().skip(first).step_by(stride).map(|r| LiveSubsequence::new(r.len(), decay)).collect();
+        Self { references, first, stride, states, pushed: 0, sq: Vec::new(), dist: Vec::new() }
+    }
+
+    /// The global indices of this shard's references, in order.
+    pub fn indices(&self) -> impl Iterator<Item = usize> + '_ {
+        (self.first..self.references.len()).step_by(self.stride)
+    }
+
+    /// Live frames scored so far.
+    pub fn pushed(&self) -> u64 {
+        self.pushed
+    }
+
+    /// This shard's alignments, in the order of [`ShardScorer::indices`].
+    pub fn states(&self) -> &[LiveSubsequence] {
+        &self.states
+    }
+
+    /// Takes `states` (saved after `pushed` live frames) as this shard's alignments, once checked against
+    /// its references.
+    pub fn restore(&mut self, pushed: u64, states: Vec<LiveSubsequence>) -> Result<(), String> {
+        let indices: Vec<usize> = self.indices().collect();
+        if states.len() != indices.len() {
+            return Err(format!("{} alignments for a shard of {} references", states.len(), indices.len()));
+        }
+        for (state, &i) in states.iter().zip(&indices) {
+            let r = &self.references[i];
+            state.check(r.len()).map_err(|e| format!("reference {}: {e}", r.name))?;
+            if state.pushed() as u64 != pushed {
+                return Err(format!("reference {}: the alignment saw another number of frames", r.name));
+            }
+        }
+        self.states = states;
+        self.pushed = pushed;
+        Ok(())
+    }
+
+    /// Updates every alignment of the shard with the quantised live `query` and appends the matches, as
+    /// `(global index, match)`, to `out`; with `best`, only the `best` lowest ones, in [`best_first`] order.
+    pub fn score(&mut self, query: &[u8], best: Option<usize>, out: &mut Vec<(usize, SubsequenceMatch)>) {
+        let from = out.len();
+        let (first, stride) = (self.first, self.stride);
+        for (k, state) in self.states.iter_mut().enumerate() {
+            let i = first + k * stride;
+            let r = &self.references[i];
+            self.dist.resize(r.len(), 0.0);
+            r.distances(query, &mut self.sq, &mut self.dist);
+            if let Some(m) = state.push(&self.dist) {
+                out.push((i, m));
+            }
+        }
+        self.pushed += 1;
+        if let Some(best) = best {
+            out[from..].sort_by(best_first);
+            out.truncate(from + best);
+        }
+    }
+}
+
+/// The order of matches: lowest decayed cost first (every reference has the same weight), ties to the lower
+/// reference index. Merging every shard's best `k` in this order gives the library's best `k` exactly.
+pub fn best_first(a: &(usize, SubsequenceMatch), b: &(usize, SubsequenceMatch)) -> std::cmp::Ordering {
+    a.1.cost.total_cmp(&b.1.cost).then(a.0.cmp(&b.0))
+}
+
+/// The quantised form of a live signature, as a shard scores it.
+pub fn quantised(signature: &[f64], out: &mut Vec<u8>) {
+    out.clear();
+    out.extend(signature.iter().map(|&x| quantise(x)));
+}
+
+/// Scores computed elsewhere: the shards of a library spread over the workers of a cluster
+/// ([`crate::cluster::live::ShardClient`]). Every call is a round trip; a failure means the cluster is gone,
+/// and the matcher treats it as a crash (the stream resumes from its last checkpoint).
+pub trait RemoteScores: Send + std::fmt::Debug {
+    /// The best `best` matches of the library for live frame number `position` (quantised `query`), in
+    /// [`best_first`] order, into `out` (cleared first).
+    fn score(
+        &mut self,
+        position: u64,
+        query: &[u8],
+        best: usize,
+        out: &mut Vec<(usize, SubsequenceMatch)>,
+    ) -> Result<(), String>;
+    /// Every reference's alignment after `position` live frames, in library order.
+    fn snapshot(&self, position: u64) -> Result<Vec<LiveSubsequence>, String>;
+    /// Puts `states` (every reference's, in library order, after `position` frames) back in the shards.
+    fn restore(&mut self, position: u64, states: Vec<LiveSubsequence>) -> Result<(), String>;
+}
+
+/// Where a matcher's scores come from.
+#[derive(Debug)]
+enum Scores {
+    /// Every reference, on this thread.
+    Local(ShardScorer),
+    /// Shards on the workers of a cluster.
+    Remote(Box<dyn RemoteScores>),
+}
+
+/// What a checkpoint keeps of a [`FrameMatcher`]: every reference's alignment and the event schedule (the
+/// references come from the library, see [`FrameMatcher::restore`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FrameMatcherState {
     states: Vec<LiveSubsequence>,
     every: u64,
     top: usize,
@@ -119,13 +239,20 @@ pub struct FrameMatcher {
     last_best: Option<usize>,
     recent: VecDeque<u64>,
     pushed: u64,
-    #[serde(skip)]
+}
+
+/// The per-frame matcher.
+#[derive(Debug)]
+pub struct FrameMatcher {
+    references: Arc<Vec<SignatureReference>>,
+    scores_from: Scores,
+    every: u64,
+    top: usize,
+    since: u64,
+    last_best: Option<usize>,
+    recent: VecDeque<u64>,
+    pushed: u64,
     query: Vec<u8>,
-    #[serde(skip)]
-    sq: Vec<u32>,
-    #[serde(skip)]
-    dist: Vec<f64>,
-    #[serde(skip)]
     scores: Vec<(usize, SubsequenceMatch)>,
 }
 
@@ -133,10 +260,9 @@ impl FrameMatcher {
     /// A matcher against `references`, forgetting by `decay` per frame, an event every `every` frames
     /// (and on a change of best) listing the `top` best.
     pub fn new(references: Arc<Vec<SignatureReference>>, decay: f64, every: u64, top: usize) -> Self {
-        let states = references.iter().map(|r| LiveSubsequence::new(r.len(), decay)).collect();
         Self {
+            scores_from: Scores::Local(ShardScorer::new(references.clone(), 0, 1, decay)),
             references,
-            states,
             every: every.max(1),
             top: top.max(1),
             since: 0,
@@ -144,16 +270,52 @@ impl FrameMatcher {
             recent: VecDeque::new(),
             pushed: 0,
             query: Vec::new(),
-            sq: Vec::new(),
-            dist: Vec::new(),
             scores: Vec::new(),
+        }
+    }
+
+    /// The same matcher with its alignments held by `remote` (the shards of a cluster) instead of this
+    /// thread; only before the first frame.
+    pub fn with_remote(mut self, remote: Box<dyn RemoteScores>) -> Self {
+        assert_eq!(self.pushed, 0, "a matcher goes remote before its first frame");
+        self.scores_from = Scores::Remote(remote);
+        self
+    }
+
+    /// The references.
+    pub fn references(&self) -> &Arc<Vec<SignatureReference>> {
+        &self.references
+    }
+
+    /// How many matches an event lists.
+    pub fn top(&self) -> usize {
+        self.top
+    }
+
+    /// What a checkpoint keeps. A remote matcher fetches its alignments from the shards; a lost cluster is a
+    /// crash (panics with the reason).
+    pub fn state(&self) -> FrameMatcherState {
+        let states = match &self.scores_from {
+            Scores::Local(s) => s.states.clone(),
+            Scores::Remote(r) => {
+                r.snapshot(self.pushed).unwrap_or_else(|e| panic!("cluster: cannot save the live alignments: {e}"))
+            }
+        };
+        FrameMatcherState {
+            states,
+            every: self.every,
+            top: self.top,
+            since: self.since,
+            last_best: self.last_best,
+            recent: self.recent.clone(),
+            pushed: self.pushed,
         }
     }
 
     /// Takes the alignments of `saved` (a checkpoint's, which holds no references) into this matcher, built
     /// afresh from the library, after checking that they fit its references; the settings stay this
     /// matcher's (the configuration digest binds them).
-    pub fn restore(&mut self, saved: FrameMatcher) -> Result<(), String> {
+    pub fn restore(&mut self, saved: FrameMatcherState) -> Result<(), String> {
         if saved.states.len() != self.references.len() {
             return Err(format!(
                 "{} per-frame alignments for a library of {} references",
@@ -174,7 +336,10 @@ impl FrameMatcher {
         {
             return Err("the per-frame matcher's recent frames or best reference are not valid".into());
         }
-        self.states = saved.states;
+        match &mut self.scores_from {
+            Scores::Local(s) => s.restore(saved.pushed, saved.states)?,
+            Scores::Remote(r) => r.restore(saved.pushed, saved.states).map_err(|e| format!("cluster: {e}"))?,
+        }
         self.since = saved.since;
         self.last_best = saved.last_best;
         self.recent = saved.recent;
@@ -183,17 +348,16 @@ impl FrameMatcher {
     }
 
     /// Updates every reference's alignment with live frame `frame` (time `time`) of signature `signature`
-    /// and returns the match event, if one is due.
+    /// and returns the match event, if one is due. A remote matcher whose cluster is lost panics (a crash:
+    /// the stream resumes from its last checkpoint).
     pub fn push(&mut self, frame: u64, time: f64, signature: &[f64]) -> Option<Event> {
-        self.query.clear();
-        self.query.extend(signature.iter().map(|&x| quantise(x)));
+        quantised(signature, &mut self.query);
         self.scores.clear();
-        for (i, (r, state)) in self.references.iter().zip(self.states.iter_mut()).enumerate() {
-            self.dist.resize(r.len(), 0.0);
-            r.distances(&self.query, &mut self.sq, &mut self.dist);
-            if let Some(m) = state.push(&self.dist) {
-                self.scores.push((i, m));
-            }
+        match &mut self.scores_from {
+            Scores::Local(s) => s.score(&self.query, None, &mut self.scores),
+            Scores::Remote(r) => r
+                .score(self.pushed, &self.query, self.top, &mut self.scores)
+                .unwrap_or_else(|e| panic!("cluster: cannot score live frame {frame}: {e}")),
         }
         let position = self.pushed;
         self.pushed += 1;
@@ -201,8 +365,9 @@ impl FrameMatcher {
         if self.recent.len() > FRAME_RING {
             self.recent.pop_front();
         }
-        // Best first: lowest decayed cost (every reference has the same weight), ties to the lower index.
-        self.scores.sort_by(|a, b| a.1.cost.total_cmp(&b.1.cost).then(a.0.cmp(&b.0)));
+        if let Scores::Local(_) = self.scores_from {
+            self.scores.sort_by(best_first);
+        }
         let best = self.scores.first().map(|s| s.0);
         self.since += 1;
         let changed = best != self.last_best;
@@ -252,6 +417,67 @@ mod tests {
             let plain = super::super::dtw::frame_distance(&[0.0, 0.8, 0.6], s);
             // Quantisation: at most √3 / 510 per distance.
             assert!((out[j] - plain).abs() <= 3f64.sqrt() / 510.0, "{j}: {} vs {plain}", out[j]);
+        }
+    }
+
+    /// Shards in this thread, as the cluster's workers hold them: a plain stand-in for the network.
+    #[derive(Debug)]
+    struct LocalShards(Vec<ShardScorer>);
+
+    impl RemoteScores for LocalShards {
+        fn score(
+            &mut self,
+            position: u64,
+            query: &[u8],
+            best: usize,
+            out: &mut Vec<(usize, SubsequenceMatch)>,
+        ) -> Result<(), String> {
+            out.clear();
+            for s in &mut self.0 {
+                assert_eq!(s.pushed(), position);
+                s.score(query, Some(best), out);
+            }
+            out.sort_by(best_first);
+            out.truncate(best);
+            Ok(())
+        }
+        fn snapshot(&self, _position: u64) -> Result<Vec<LiveSubsequence>, String> {
+            let peers = self.0.len();
+            let n: usize = self.0.iter().map(|s| s.states().len()).sum();
+            Ok((0..n).map(|i| self.0[i % peers].states()[i / peers].clone()).collect())
+        }
+        fn restore(&mut self, position: u64, states: Vec<LiveSubsequence>) -> Result<(), String> {
+            let peers = self.0.len();
+            for (w, shard) in self.0.iter_mut().enumerate() {
+                let mine = states.iter().skip(w).step_by(peers).cloned().collect();
+                shard.restore(position, mine)?;
+            }
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn sharded_scores_merged_give_the_events_and_state_of_one_matcher() {
+        let (references, stream) = crate::synth::random_signature_library(3, 11, 40, 8, 90);
+        let references = Arc::new(references);
+        for peers in 1..=4 {
+            let shards = (0..peers).map(|w| ShardScorer::new(references.clone(), w, peers, 0.95)).collect();
+            let mut one = FrameMatcher::new(references.clone(), 0.95, 4, 3);
+            let mut many = FrameMatcher::new(references.clone(), 0.95, 4, 3).with_remote(Box::new(LocalShards(shards)));
+            let mut events = 0;
+            for (t, s) in stream.iter().enumerate() {
+                let (a, b) = (one.push(t as u64, 0.0, s), many.push(t as u64, 0.0, s));
+                events += a.is_some() as usize;
+                assert_eq!(a, b, "{peers} shards, frame {t}");
+                if t % 30 == 29 {
+                    assert_eq!(one.state(), many.state(), "{peers} shards, frame {t}");
+                    // A restored copy of the sharded state goes on exactly as the original.
+                    let mut copy = FrameMatcher::new(references.clone(), 0.95, 4, 3);
+                    copy.restore(many.state()).unwrap();
+                    one = copy;
+                }
+            }
+            assert!(events > stream.len() / 4, "events every 4 frames at least");
         }
     }
 

@@ -15,6 +15,7 @@
 //! and what crossed the network ([`Traffic`]). It knows nothing about meshes or codebooks: the batch jobs
 //! call [`map_indexed`] where they used to call rayon.
 
+pub mod live;
 pub mod net;
 pub mod streams;
 
@@ -98,6 +99,52 @@ pub enum ClusterError {
     /// An item computed by another worker failed there; its message.
     #[error("{0}")]
     Remote(String),
+    /// A peer process went away (its connection closed or failed) after the cluster had connected.
+    #[error(
+        "cluster: lost a peer process ({0}); this process stops too. Start every process again with the same \
+         command: live streams resume from their checkpoints"
+    )]
+    PeerLost(String),
+}
+
+/// Set by the panic hook of [`watch_for_lost_peers`] when timely's networking fails.
+static PEER_LOST: std::sync::OnceLock<String> = std::sync::OnceLock::new();
+
+/// Why a peer process was lost, once timely's networking has failed in this process.
+pub fn peer_lost() -> Option<String> {
+    PEER_LOST.get().cloned()
+}
+
+/// timely's network threads panic when a peer's connection closes or fails ("timely communication error:
+/// ..."), and its workers would then wait for that peer for ever. This hook (installed once, in front of
+/// the previous one) records such a panic instead of printing it, and the worker loops see it
+/// ([`peer_lost`]) and stop with [`ClusterError::PeerLost`]. Other panics go to the previous hook, until a
+/// peer is lost: the panics that follow are its consequences and are not printed either.
+fn watch_for_lost_peers() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        let previous = std::panic::take_hook();
+        std::panic::set_hook(Box::new(move |info| {
+            let payload = info.payload();
+            let message = payload
+                .downcast_ref::<String>()
+                .map(String::as_str)
+                .or_else(|| payload.downcast_ref::<&str>().copied())
+                .unwrap_or("");
+            if message.contains("timely communication error") {
+                let _ = PEER_LOST.set(message.to_string());
+                tracing::debug!("cluster: {message}");
+                return;
+            }
+            // Once a peer is lost, the panics that follow (timely's queues, the streams waiting for answers)
+            // are its consequences: the run stops with `PeerLost`, which says it once.
+            if PEER_LOST.get().is_some() {
+                tracing::debug!("after a lost peer: {message}");
+                return;
+            }
+            previous(info)
+        }));
+    });
 }
 
 /// The standard timely arguments, as long flags (`-h` is clap's help, so timely's short `-w -n -p -h` are
@@ -308,6 +355,7 @@ impl Exchanger {
         // Park between steps (woken by arriving data, at most 1 ms): a spinning worker would take the
         // core of the one still computing.
         while self.probe.less_than(self.input.time()) {
+            stop_if_a_peer_is_lost();
             self.worker.step_or_park(Some(Duration::from_millis(1)));
         }
         // Faster workers may already have sent the next round's records: keep those.
@@ -317,6 +365,13 @@ impl Exchanger {
         mine.sort_by_key(|r| r.2);
         debug_assert_eq!(mine.len(), peers, "one record per worker and round");
         mine.into_iter().map(|r| r.3).collect()
+    }
+}
+
+/// A lost peer will never answer: this worker stops (its thread ends; [`join_workers`] reports why).
+fn stop_if_a_peer_is_lost() {
+    if let Some(message) = peer_lost() {
+        panic!("cluster: {message}");
     }
 }
 
@@ -404,6 +459,43 @@ where
         .collect()
 }
 
+/// Starts this process's timely workers for `shape`, each running `job`; connects to the peer processes
+/// first (with the shape's deadline and handshake) when there are several.
+pub(crate) fn start_workers<T, F>(shape: &Shape, job: F) -> Result<timely::communication::WorkerGuards<T>, ClusterError>
+where
+    T: Send + 'static,
+    F: Fn(&mut Worker) -> T + Send + Sync + 'static,
+{
+    watch_for_lost_peers();
+    let (builders, guard): (Vec<AllocatorBuilder>, Box<dyn std::any::Any + Send>) = if shape.processes == 1 {
+        timely::CommunicationConfig::Process(shape.workers).try_build().map_err(ClusterError::Timely)?
+    } else {
+        let sockets = net::connect(shape)?;
+        let hooks = timely::communication::Hooks::default();
+        let local = ProcessBuilder::new_typed_vector(shape.workers, hooks.refill.clone(), hooks.spill.clone());
+        let (tcp, guard) = initialize_networking_from_sockets(local, sockets, shape.process, shape.workers, hooks)
+            .map_err(|e| ClusterError::Timely(e.to_string()))?;
+        (tcp.into_iter().map(AllocatorBuilder::Tcp).collect(), Box::new(guard))
+    };
+    timely::execute::execute_from(builders, guard, timely::WorkerConfig::default(), job).map_err(ClusterError::Timely)
+}
+
+/// Waits for every worker of `guards` and returns their results, or [`ClusterError::PeerLost`] when a peer
+/// process was lost: then timely's network threads have failed, and joining them would fail again, so the
+/// guards are left behind (the process is about to stop with that error).
+pub(crate) fn join_workers<T: Send + 'static>(
+    guards: timely::communication::WorkerGuards<T>,
+) -> Result<Vec<Result<T, String>>, ClusterError> {
+    while !guards.guards().iter().all(std::thread::JoinHandle::is_finished) {
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    if let Some(message) = peer_lost() {
+        std::mem::forget(guards);
+        return Err(ClusterError::PeerLost(message));
+    }
+    Ok(guards.join())
+}
+
 /// Runs `job` on every worker of this process of the cluster `shape` and returns each local worker's
 /// result with its traffic, in local worker order (process 0's first is the root's). A single shape calls
 /// `job` on this thread, without timely.
@@ -415,18 +507,8 @@ where
     if shape.is_single() {
         return Ok(vec![(job(), Traffic::default())]);
     }
-    let (builders, guard): (Vec<AllocatorBuilder>, Box<dyn std::any::Any + Send>) = if shape.processes == 1 {
-        timely::CommunicationConfig::Process(shape.workers).try_build().map_err(ClusterError::Timely)?
-    } else {
-        let sockets = net::connect(shape)?;
-        let hooks = timely::communication::Hooks::default();
-        let local = ProcessBuilder::new_typed_vector(shape.workers, hooks.refill.clone(), hooks.spill.clone());
-        let (tcp, guard) = initialize_networking_from_sockets(local, sockets, shape.process, shape.workers, hooks)
-            .map_err(|e| ClusterError::Timely(e.to_string()))?;
-        (tcp.into_iter().map(AllocatorBuilder::Tcp).collect(), Box::new(guard))
-    };
     let workers_per_process = shape.workers;
-    let guards = timely::execute::execute_from(builders, guard, timely::WorkerConfig::default(), move |worker| {
+    let guards = start_workers(shape, move |worker| {
         let ex = Exchanger::new(worker, workers_per_process);
         PEER.with(|p| p.set((worker.index(), worker.peers())));
         EXCHANGER.with(|e| *e.borrow_mut() = Some(ex));
@@ -435,15 +517,14 @@ where
         let traffic = ex.traffic;
         drop(ex.input);
         while !ex.probe.done() {
+            stop_if_a_peer_is_lost();
             ex.worker.step_or_park(Some(Duration::from_millis(1)));
         }
         PEER.with(|p| p.set((0, 1)));
         (out, traffic)
-    })
-    .map_err(ClusterError::Timely)?;
+    })?;
     let first = shape.process * shape.workers;
-    guards
-        .join()
+    join_workers(guards)?
         .into_iter()
         .enumerate()
         .map(|(i, r)| r.map_err(|message| ClusterError::Worker { worker: first + i, message }))

@@ -111,7 +111,11 @@ impl StreamShape {
                 Err(source) => return Err(StreamShapeError::Io { path: shown, action: "read", source }),
             }
         }
-        std::fs::write(&path, now).map_err(|source| StreamShapeError::Io { path: shown, action: "write", source })
+        // Processes of one machine may share the directory: each writes the same text, whole, by a rename.
+        let temporary = dir.join(format!(".{SHAPE_FILE}.{}", std::process::id()));
+        std::fs::write(&temporary, now)
+            .and_then(|()| std::fs::rename(&temporary, &path))
+            .map_err(|source| StreamShapeError::Io { path: shown, action: "write", source })
     }
 }
 

@@ -18,6 +18,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use crate::align::AlignError;
 use crate::batch::{LibraryMatchError, SignatureLibraryError};
 use crate::checkpoint::{Binding, Checkpoint, CheckpointError, CheckpointStore, StreamIdentity};
+use crate::cluster::live::ClientFactory;
 use crate::codebook::Codebook;
 use crate::config::Config;
 use crate::mesh::{Frame, Topology, TopologyError};
@@ -86,12 +87,23 @@ pub struct Stream<'a> {
     /// The chain emits a `frame` event for every frame even when `events.frames` is off (a live view counts
     /// frames); the sink decides what the log keeps. Not part of the stream's identity.
     pub frame_events: bool,
+    /// The reference shards of a cluster hold the per-frame matcher's alignments
+    /// ([`crate::cluster::live`]); the events and checkpoints are the same. Not part of the identity.
+    pub shards: Option<ClientFactory>,
 }
 
 impl<'a> Stream<'a> {
     /// A stream named `name` under `config`, threaded, with channels of 16.
     pub fn new(name: impl Into<String>, config: &'a Config) -> Self {
-        Self { name: name.into(), config, library: None, capacity: 16, threaded: true, frame_events: false }
+        Self {
+            name: name.into(),
+            config,
+            library: None,
+            capacity: 16,
+            threaded: true,
+            frame_events: false,
+            shards: None,
+        }
     }
 
     /// The same stream matched against `codebook`, whose file has `fingerprint`.
@@ -110,6 +122,9 @@ impl<'a> Stream<'a> {
                 LibraryMatchError::Align(e) => LiveError::Library(e),
                 LibraryMatchError::Signatures(e) => LiveError::Signatures(e),
             })?;
+            if let Some(shards) = &self.shards {
+                pipeline.share_frame_matcher(Box::new(shards.client()));
+            }
         }
         Ok(pipeline.into_chain())
     }
