@@ -6,15 +6,17 @@
 # each time checking the output is byte-identical to the first, and printing wall time and the bytes the
 # workers exchanged (from the `cluster worker ...` lines on stderr).
 #
-# Run from the repository root: scripts/scale-bench.sh [N] (default 96; the issue's 2,000 takes hours on
-# 2 cores). Environment: OUT (default target/scale), FRAMES (frames per reference, default 40),
-# EXTRA (more `--set` words for every command, e.g. "--set codebook.prototype_cap=0").
+# Run from the repository root: scripts/scale-bench.sh [N] (default 96). Environment: OUT (default
+# target/scale), FRAMES (frames per reference, default 40), EXTRA (more `--set` words for every command,
+# e.g. "--set codebook.prototype_cap=0"), COMMANDS (default "library similarity"). The references are PC2
+# point caches (one NAME.pc2 with its NAME.obj), so 2,000 of them take 0.5 GB rather than 80,000 OBJ files.
 set -euo pipefail
 
 N=${1:-96}
 OUT=${OUT:-target/scale}
 FRAMES=${FRAMES:-40}
 EXTRA=${EXTRA:-}
+COMMANDS=${COMMANDS:-library similarity}
 BIN=target/release/strainmatch
 
 cargo build --release --quiet
@@ -30,11 +32,12 @@ if [ ! -d "$LIB" ]; then
     phase=$(awk -v v="$v" 'BEGIN { printf "%.2f", 0.1 * (v % 7) }')
     noise=$(awk -v v="$v" 'BEGIN { printf "%.4f", 0.001 * (v % 3) }')
     amplitude=$(awk -v v="$v" 'BEGIN { printf "%.2f", 0.8 + 0.1 * (v % 5) }')
-    "$BIN" synth motion "$kind" --out "$LIB/$(printf '%04d' "$i")-$kind" --frames "$FRAMES" --speed "$speed" \
-      --phase "$phase" --noise "$noise" --seed "$((i + 1))" --amplitude "$amplitude" >/dev/null 2>&1
+    "$BIN" synth motion "$kind" --out "$LIB" --name "$(printf '%04d' "$i")-$kind" --format pc2 \
+      --frames "$FRAMES" --speed "$speed" --phase "$phase" --noise "$noise" --seed "$((i + 1))" \
+      --amplitude "$amplitude" >/dev/null
   done
 fi
-mapfile -t SEQS < <(find "$LIB" -mindepth 1 -maxdepth 1 -type d | sort)
+mapfile -t SEQS < <(find "$LIB" -mindepth 1 -maxdepth 1 -name '*.pc2' | sort)
 echo "scale-bench: $N references ($FRAMES frames each) under $LIB" >&2
 
 port() { python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])'; }
@@ -66,17 +69,21 @@ measure() {
   printf '%-28s %7.2f s   %s\n' "$name" "$(echo "$t1 - $t0" | bc)" "$bytes"
 }
 
-for shape in serial rayon threads processes; do
-  # shellcheck disable=SC2086 # EXTRA is words on purpose
-  measure "library-$shape" "$shape" "$OUT/lib.json" library build "${SEQS[@]}" $EXTRA -o
-done
-for shape in rayon threads processes; do
-  cmp "$OUT/lib.json.library-serial" "$OUT/lib.json.library-$shape" || echo "scale-bench: library-$shape DIFFERS" >&2
-done
-for shape in serial rayon threads processes; do
-  # shellcheck disable=SC2086
-  measure "similarity-$shape" "$shape" "$OUT/m.csv" similarity "${SEQS[@]}" $EXTRA -o
-done
-for shape in rayon threads processes; do
-  cmp "$OUT/m.csv.similarity-serial" "$OUT/m.csv.similarity-$shape" || echo "scale-bench: similarity-$shape DIFFERS" >&2
-done
+if [[ " $COMMANDS " == *" library "* ]]; then
+  for shape in serial rayon threads processes; do
+    # shellcheck disable=SC2086 # EXTRA is words on purpose
+    measure "library-$shape" "$shape" "$OUT/lib.json" library build "${SEQS[@]}" $EXTRA -o
+  done
+  for shape in rayon threads processes; do
+    cmp "$OUT/lib.json.library-serial" "$OUT/lib.json.library-$shape" || echo "scale-bench: library-$shape DIFFERS" >&2
+  done
+fi
+if [[ " $COMMANDS " == *" similarity "* ]]; then
+  for shape in serial rayon threads processes; do
+    # shellcheck disable=SC2086
+    measure "similarity-$shape" "$shape" "$OUT/m.csv" similarity "${SEQS[@]}" $EXTRA -o
+  done
+  for shape in rayon threads processes; do
+    cmp "$OUT/m.csv.similarity-serial" "$OUT/m.csv.similarity-$shape" || echo "scale-bench: similarity-$shape DIFFERS" >&2
+  done
+fi

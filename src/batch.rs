@@ -610,11 +610,18 @@ fn normalisation(config: &Config) -> Normalisation {
 /// The similarity matrix of segmented sequences under `metric`: `paper` (in `codebook.mode`, `library` or
 /// `pairwise`), `signature` (DTW on per-frame signatures; the explanation aligns frames) or `fused`.
 pub fn similarity(runs: &[SequenceRun], config: &Config) -> Result<SimilarityReport, BatchError> {
+    similarity_with(runs, config, true)
+}
+
+/// [`similarity`], with the signature pairs' DTW paths only when `explain` (they are what `--explain`
+/// writes, and at n² pairs of tens of aligned frames they dominate memory and, on a cluster, the exchange;
+/// the matrices are the same either way).
+pub fn similarity_with(runs: &[SequenceRun], config: &Config, explain: bool) -> Result<SimilarityReport, BatchError> {
     match config.metric {
-        Metric::Signature => Ok(signature_similarity(runs, config)),
+        Metric::Signature => Ok(signature_similarity(runs, config, explain)),
         Metric::Fused => {
             let mut report = paper_similarity(runs, config)?;
-            let signature = signature_similarity(runs, config);
+            let signature = signature_similarity(runs, config, explain);
             report.rho = fuse(&signature.rho, &report.rho, config.signature.fused_weight);
             for p in &mut report.pairs {
                 p.rho = report.rho[p.a][p.b];
@@ -627,8 +634,8 @@ pub fn similarity(runs: &[SequenceRun], config: &Config) -> Result<SimilarityRep
     }
 }
 
-/// The signature similarity with every pair's DTW path as aligned frames.
-fn signature_similarity(runs: &[SequenceRun], config: &Config) -> SimilarityReport {
+/// The signature similarity, with every pair's DTW path as aligned frames when `explain`.
+fn signature_similarity(runs: &[SequenceRun], config: &Config, explain: bool) -> SimilarityReport {
     let n = runs.len();
     let band = config.signature.band;
     let index: Vec<(usize, usize)> = (0..n).flat_map(|a| (a + 1..n).map(move |b| (a, b))).collect();
@@ -646,6 +653,7 @@ fn signature_similarity(runs: &[SequenceRun], config: &Config) -> SimilarityRepo
             aligned: path
                 .pairs
                 .iter()
+                .take(if explain { usize::MAX } else { 0 })
                 .map(|&(i, j)| AlignedKeyFrames {
                     a_frame: ra.frames[i],
                     a_time: time(ra, i),

@@ -329,7 +329,7 @@ pub(crate) fn cmd_similarity(args: SimilarityArgs) -> Result<Outcome> {
     }
     let config = Config::load(args.config.config.as_deref(), &sets)?;
     let (runs, outcome) = segment_named(&args.seqs, &config, args.keep_going)?;
-    let report = strainmatch::batch::similarity(&runs, &config)?;
+    let report = strainmatch::batch::similarity_with(&runs, &config, args.explain.is_some())?;
     if !strainmatch::cluster::is_root() {
         return Ok(outcome); // in a cluster, worker 0 of process 0 writes
     }

@@ -80,11 +80,13 @@ pub(crate) struct SynthMotionArgs {
     /// square bar twisting).
     #[arg(value_parser = MotionKind::from_name)]
     kind: MotionKind,
-    /// Output directory (created; refused if it holds anything, unless --force); frames are written as
-    /// 0000.obj, 0001.obj, ...
+    /// Output directory (created). With obj, refused if it holds anything, unless --force; frames are
+    /// written as 0000.obj, 0001.obj, ... With pc2, the cache joins any others there, and only its own
+    /// NAME.pc2 and NAME.obj must be new (or --force).
     #[arg(short, long)]
     out: PathBuf,
-    /// Write into a non-empty output directory, removing the recordings already in it first.
+    /// Write into a non-empty output directory, removing the recordings already in it first (pc2: replace
+    /// NAME.pc2 and NAME.obj).
     #[arg(long)]
     force: bool,
     /// Vertices around the tube.
@@ -111,6 +113,13 @@ pub(crate) struct SynthMotionArgs {
     /// Largest bend or twist angle, radians.
     #[arg(long, default_value_t = MotionParams::default().amplitude)]
     amplitude: f64,
+    /// `obj` (one file per frame) or `pc2` (one point cache `DIR/NAME.pc2` with `DIR/NAME.obj`, so that many
+    /// recordings share a directory: large synthetic libraries).
+    #[arg(long, default_value = "obj")]
+    format: String,
+    /// The recording's name with `--format pc2` (default: the motion's kind).
+    #[arg(long, value_name = "NAME")]
+    name: Option<String>,
     #[command(flatten)]
     config: ConfigArgs,
 }
@@ -141,9 +150,18 @@ pub(crate) fn cmd_synth(cmd: SynthCommand) -> Result<()> {
             if params.frames == 0 {
                 bail!("--frames must be at least 1");
             }
-            prepare_out(&a.out, a.force)?;
             let seq = generate(a.kind, &params);
-            write_obj_frames(&a.out, &seq.faces, &seq.frames)?;
+            match a.format.as_str() {
+                "obj" => {
+                    prepare_out(&a.out, a.force)?;
+                    write_obj_frames(&a.out, &seq.faces, &seq.frames)?
+                }
+                "pc2" => {
+                    let name = a.name.clone().unwrap_or_else(|| a.kind.name().to_string());
+                    write_pc2_recording(&a.out, &name, &seq.faces, &seq.frames, 1.0, a.force)?
+                }
+                other => bail!("--format {other:?}: expected obj or pc2"),
+            }
             eprintln!(
                 "wrote {} frames of {} ({} triangles) to {}",
                 seq.frames.len(),
@@ -174,17 +192,9 @@ pub(crate) fn cmd_synth(cmd: SynthCommand) -> Result<()> {
                     write_obj_frames(&a.out, &seq.faces, &seq.frames)?
                 }
                 "pc2" => {
-                    // A point cache is one recording among others: only its own two files must be new.
                     let name = strainmatch::batch::sequence_name(&a.bvh);
-                    let files = [format!("{name}.obj"), format!("{name}.pc2")];
-                    strainmatch::outdir::prepare_files(&a.out, &[&files[0], &files[1]], a.force)?;
-                    let mut w = BufWriter::new(fs::File::create(a.out.join(format!("{name}.obj")))?);
-                    strainmatch::io::write_obj(&mut w, &seq.frames[0], &seq.faces)?;
-                    w.flush()?;
-                    let mut w = BufWriter::new(fs::File::create(a.out.join(format!("{name}.pc2")))?);
                     // One sample every `every` frames of the capture, which runs at 1 / frame_time fps.
-                    strainmatch::io::pc2::write_pc2(&mut w, 0.0, a.every as f32, &seq.frames)?;
-                    w.flush()?;
+                    write_pc2_recording(&a.out, &name, &seq.faces, &seq.frames, a.every as f32, a.force)?;
                     let fps = if bvh.frame_time > 0.0 { 1.0 / bvh.frame_time } else { 30.0 };
                     if (fps - config.input.fps).abs() > 1e-6 * fps {
                         eprintln!("note: the capture runs at {fps} fps; read the cache with --set input.fps={fps}");
@@ -269,6 +279,27 @@ fn retarget_sequence(
 }
 
 /// Writes frames as `DIR/0000.obj`, `DIR/0001.obj`, ...
+/// Writes `DIR/NAME.pc2` (samples `sample_step` frames apart) with its mesh `DIR/NAME.obj`. A point cache is
+/// one recording among others: only its own two files must be new (or `force`).
+fn write_pc2_recording(
+    dir: &Path,
+    name: &str,
+    faces: &[[u32; 3]],
+    frames: &[Vec<strainmatch::math::Vec3>],
+    sample_step: f32,
+    force: bool,
+) -> Result<()> {
+    let files = [format!("{name}.obj"), format!("{name}.pc2")];
+    strainmatch::outdir::prepare_files(dir, &[&files[0], &files[1]], force)?;
+    let mut w = BufWriter::new(fs::File::create(dir.join(&files[0]))?);
+    strainmatch::io::write_obj(&mut w, &frames[0], faces)?;
+    w.flush()?;
+    let mut w = BufWriter::new(fs::File::create(dir.join(&files[1]))?);
+    strainmatch::io::pc2::write_pc2(&mut w, 0.0, sample_step, frames)?;
+    w.flush()?;
+    Ok(())
+}
+
 fn write_obj_frames(dir: &Path, faces: &[[u32; 3]], frames: &[Vec<strainmatch::math::Vec3>]) -> Result<()> {
     strainmatch::io::write_obj_frames(dir, faces, frames)
         .with_context(|| format!("writing frames to {}", dir.display()))
