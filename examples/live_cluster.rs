@@ -18,10 +18,9 @@
 //! across two timely workers ([`strainmatch::cluster::live`]).
 
 use std::sync::{Arc, Mutex};
-
-use rayon::prelude::*;
 use std::time::{Duration, Instant};
 
+use rayon::prelude::*;
 use strainmatch::Config;
 use strainmatch::Event;
 use strainmatch::batch::{Keep, build_codebook, segment_frames};
