@@ -1,6 +1,7 @@
 //! Many live streams at their frame rate against a large library, on the workers of one process
 //! (docs/scaling.md, "Many live streams"): latency from a frame's arrival to its `match` event (p50, p99,
-//! max), key frames per second per worker, and peak memory.
+//! max, after a first second of warm-up), key frames per second per worker, CPU per live frame, and peak
+//! memory.
 //!
 //! ```text
 //! cargo run --release --example live_cluster -- --streams 64 --references 2000 --workers 2 --seconds 10
@@ -38,6 +39,18 @@ fn memory_kb(key: &str) -> u64 {
     let status = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
     let line = status.lines().find(|l| l.starts_with(key)).unwrap_or("");
     line.split_whitespace().nth(1).and_then(|v| v.parse().ok()).unwrap_or(0)
+}
+
+/// User + system CPU seconds of this process so far.
+fn cpu_seconds() -> f64 {
+    // SAFETY: getrusage writes into the zeroed struct it is given.
+    let usage = unsafe {
+        let mut usage: libc::rusage = std::mem::zeroed();
+        libc::getrusage(libc::RUSAGE_SELF, &mut usage);
+        usage
+    };
+    let t = |v: libc::timeval| v.tv_sec as f64 + v.tv_usec as f64 * 1e-6;
+    t(usage.ru_utime) + t(usage.ru_stime)
 }
 
 const KINDS: [MotionKind; 5] =
@@ -113,6 +126,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     });
     let spec = spec.transpose()?;
     let start = Instant::now() + Duration::from_millis(200);
+    let cpu_before = cpu_seconds();
     let run_one = |i: usize, shards| -> (Vec<f64>, u64, u64) {
         let cycle = &cycles[i];
         let mut stream = Stream::new(format!("stream-{i}"), &config).with_library(codebook.clone(), 0);
@@ -140,7 +154,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             match e {
                 Event::Match { frame, .. } => {
                     let at = due.lock().expect("not poisoned")[*frame as usize];
-                    latencies.push(at.elapsed().as_secs_f64() * 1e3);
+                    // The first second is the warm-up (each chain is built at its first frame).
+                    if *frame as f64 >= fps {
+                        latencies.push(at.elapsed().as_secs_f64() * 1e3);
+                    }
                     matches += 1;
                 }
                 Event::KeyFrame(_) => key_frames += 1,
@@ -154,6 +171,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     };
     let (results, summary) = run_streams(&shape, spec, streams, run_one)?;
     let wall = start.elapsed().as_secs_f64();
+    let cpu = cpu_seconds() - cpu_before;
     let mut latencies: Vec<f64> = results.iter().flat_map(|(_, r)| r.0.iter().copied()).collect();
     let key_frames: u64 = results.iter().map(|(_, r)| r.1).sum();
     let matches: u64 = results.iter().map(|(_, r)| r.2).sum();
@@ -162,16 +180,17 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let peak_kb = memory_kb("VmHWM:");
     println!(
         "{streams} streams × {frames_per_stream} frames at {fps} fps, {} references, {workers} worker(s): \
-         {matches} match events; latency frame -> match p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms; \
-         {:.1} key frames/s per worker; peak RSS {} MB ({} MB before the streams), {:.2} s",
+         {matches} match events; after the first second, latency frame -> match p50 {:.2} ms, p99 {:.2} ms, max \
+         {:.2} ms; {:.1} key frames/s per worker; {:.2} ms of CPU per live frame ({cpu:.1} s in {wall:.2} s); \
+         peak RSS {} MB ({} MB before the streams)",
         codebook.references.len(),
         q(0.5),
         q(0.99),
         latencies.last().copied().unwrap_or(f64::NAN),
         key_frames as f64 / wall / workers as f64,
+        cpu * 1e3 / matches.max(1) as f64,
         peak_kb / 1024,
         before_kb / 1024,
-        wall,
     );
     for (worker, requests, answers) in summary.workers {
         println!(

@@ -1,7 +1,9 @@
 //! The live commands, `watch` and `replay`: arguments, the state file and the library, then
 //! [`strainmatch::runtime::live`] with the live view ([`strainmatch::live_view`]) on the terminal.
-//! Several recordings or directories run together, one `live::run` per stream on a thread of the worker
-//! that owns it ([`strainmatch::cluster::streams`]), each with its own log and checkpoint.
+//! Several recordings or directories run together, one `live::run` per stream on a thread of its own in
+//! the process of the worker that owns it ([`strainmatch::cluster::streams`]), each with its own log and
+//! checkpoint; on several workers the library's references are sharded across them
+//! ([`strainmatch::cluster::live`]).
 
 use std::fs;
 use std::path::{Path, PathBuf};

@@ -7,7 +7,7 @@
 //! checkpoints between workers.
 //!
 //! This module owns the assignment and the shape file; it does not run streams (the live commands do, with
-//! [`crate::runtime::live`]).
+//! [`crate::runtime::live`] on [`super::live::run_streams`]).
 
 use std::path::{Path, PathBuf};
 
