@@ -182,8 +182,15 @@ impl ShardScorer {
         }
         self.pushed += 1;
         if let Some(best) = best {
-            out[from..].sort_by(best_first);
-            out.truncate(from + best);
+            // `best_first` is a total order (indices differ), so selecting the best then sorting them gives
+            // exactly the head of a full sort, in O(n) rather than O(n log n) for thousands of references.
+            let part = &mut out[from..];
+            if best > 0 && part.len() > best {
+                part.select_nth_unstable_by(best - 1, best_first);
+            }
+            let keep = part.len().min(best);
+            part[..keep].sort_by(best_first);
+            out.truncate(from + keep);
         }
     }
 }
@@ -354,7 +361,7 @@ impl FrameMatcher {
         quantised(signature, &mut self.query);
         self.scores.clear();
         match &mut self.scores_from {
-            Scores::Local(s) => s.score(&self.query, None, &mut self.scores),
+            Scores::Local(s) => s.score(&self.query, Some(self.top), &mut self.scores),
             Scores::Remote(r) => r
                 .score(self.pushed, &self.query, self.top, &mut self.scores)
                 .unwrap_or_else(|e| panic!("cluster: cannot score live frame {frame}: {e}")),
@@ -364,9 +371,6 @@ impl FrameMatcher {
         self.recent.push_back(frame);
         if self.recent.len() > FRAME_RING {
             self.recent.pop_front();
-        }
-        if let Scores::Local(_) = self.scores_from {
-            self.scores.sort_by(best_first);
         }
         let best = self.scores.first().map(|s| s.0);
         self.since += 1;
