@@ -425,6 +425,26 @@ impl ClientFactory {
     }
 }
 
+/// Lowers this (stream) thread's scheduling priority below the workers': every stream waits for the
+/// workers' shards, so a worker starved of the CPU by the streams' own work (strain, signatures) would stall
+/// them all, while a stream that waits stalls only itself. Measured with `examples/live_cluster.rs` at 48
+/// streams against 2,000 references on 2 cores (docs/scaling.md). Linux only (its nice value is per thread);
+/// elsewhere, and if the call is refused, the thread keeps its priority.
+fn yield_to_the_workers() {
+    #[cfg(target_os = "linux")]
+    // SAFETY: plain system calls on this thread's own id; a refusal is ignored.
+    unsafe {
+        let me = libc::gettid() as libc::id_t;
+        let now = libc::getpriority(libc::PRIO_PROCESS, me);
+        libc::setpriority(libc::PRIO_PROCESS, me, (now + STREAM_NICENESS).min(19));
+    }
+}
+
+/// How much lower a stream thread's priority is than a worker's (nice steps; each is about 1.25× less CPU
+/// under contention).
+#[cfg(target_os = "linux")]
+const STREAM_NICENESS: libc::c_int = 5;
+
 /// What [`run_streams`] measured on this process.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct LiveSummary {
@@ -492,7 +512,13 @@ where
                     to_worker: senders[owner].clone(),
                     wake: wake[owner].clone().expect("every worker started"),
                 };
-                (i, scope.spawn(move || run(i, Some(factory))))
+                (
+                    i,
+                    scope.spawn(move || {
+                        yield_to_the_workers();
+                        run(i, Some(factory))
+                    }),
+                )
             })
             .collect();
         handles.into_iter().map(|(i, h)| (i, h.join())).collect::<Vec<_>>()
