@@ -448,10 +448,39 @@ pub fn match_library(
     config: &Config,
 ) -> Result<(), LibraryMatchError> {
     if config.metric != Metric::Paper {
-        pipeline.set_frame_matcher(frame_matcher(&codebook, config)?);
+        let matcher = FrameMatcher::new(
+            shared_signature_references(&codebook, config)?,
+            config.signature.live_decay,
+            config.matching.every,
+            config.matching.top,
+        );
+        pipeline.set_frame_matcher(matcher);
     }
     pipeline.set_codebook(codebook)?;
     Ok(())
+}
+
+/// [`signature_references`] of a shared library, built once per library in this process: every stream
+/// matched against the same `Arc<Codebook>` uses one copy (1 byte per bin and reference frame: 1.9 MB for
+/// 2,000 references of 40 frames, which 64 streams would otherwise hold 64 times). The cache holds the
+/// library weakly, and a library behind an `Arc` with a weak pointer cannot be changed in place
+/// (`Arc::get_mut` refuses, `Arc::make_mut` copies), so a hit is always the same, unchanged library.
+fn shared_signature_references(
+    codebook: &Arc<Codebook>,
+    config: &Config,
+) -> Result<Arc<Vec<SignatureReference>>, SignatureLibraryError> {
+    type Entry = (std::sync::Weak<Codebook>, Arc<Vec<SignatureReference>>);
+    static CACHE: std::sync::Mutex<Vec<Entry>> = std::sync::Mutex::new(Vec::new());
+    // The settings are checked on every call: another configuration may be refused for the same library.
+    let built = signature_settings_fit(codebook, config)?;
+    let mut cache = CACHE.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+    cache.retain(|(weak, _)| weak.strong_count() > 0);
+    if let Some((_, refs)) = cache.iter().find(|(weak, _)| weak.as_ptr() == Arc::as_ptr(codebook)) {
+        return Ok(refs.clone());
+    }
+    let refs = built(codebook);
+    cache.push((Arc::downgrade(codebook), refs.clone()));
+    Ok(refs)
 }
 
 /// The per-frame matcher over a library's signatures, for `config` (metric `signature` or `fused`).
@@ -470,6 +499,15 @@ pub fn signature_references(
     codebook: &Codebook,
     config: &Config,
 ) -> Result<Arc<Vec<SignatureReference>>, SignatureLibraryError> {
+    Ok(signature_settings_fit(codebook, config)?(codebook))
+}
+
+/// Checks that `codebook`'s signatures were made as `config` makes them; then the function that quantises
+/// them into matcher references.
+fn signature_settings_fit(
+    codebook: &Codebook,
+    config: &Config,
+) -> Result<fn(&Codebook) -> Arc<Vec<SignatureReference>>, SignatureLibraryError> {
     let Some(lib) = &codebook.signature else { return Err(SignatureLibraryError::NoSignatures) };
     let run = &config.signature;
     let key = |s: &SignatureSettings| {
@@ -481,13 +519,16 @@ pub fn signature_references(
     if key(lib) != key(run) {
         return Err(SignatureLibraryError::Settings { library: key(lib), run: key(run) });
     }
-    Ok(Arc::new(
-        codebook
-            .references
-            .iter()
-            .map(|r| SignatureReference::new(r.name.clone(), r.signature_frames.clone(), &r.signatures, lib.bins))
-            .collect(),
-    ))
+    Ok(|codebook| {
+        let bins = codebook.signature.as_ref().map_or(0, |s| s.bins);
+        Arc::new(
+            codebook
+                .references
+                .iter()
+                .map(|r| SignatureReference::new(r.name.clone(), r.signature_frames.clone(), &r.signatures, bins))
+                .collect(),
+        )
+    })
 }
 
 /// The signature similarity matrix of segmented sequences (DTW, `signature.band`), in parallel over pairs.

@@ -1321,6 +1321,11 @@ impl Pipeline {
         self.segments.frame_matcher = Some(matcher);
     }
 
+    /// The per-frame signature matcher, if one is installed.
+    pub fn frame_matcher(&self) -> Option<&FrameMatcher> {
+        self.segments.frame_matcher.as_ref()
+    }
+
     /// Moves the per-frame matcher's alignments to `remote` (the reference shards of a cluster); the events
     /// stay the same. Returns whether there was a per-frame matcher to move.
     pub fn share_frame_matcher(&mut self, remote: Box<dyn crate::align::frame_match::RemoteScores>) -> bool {

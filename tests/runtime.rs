@@ -572,3 +572,29 @@ fn a_format_2_checkpoint_still_loads() {
         Err(strainmatch::checkpoint::CheckpointError::Checksum { .. })
     ));
 }
+
+#[test]
+fn streams_matched_against_one_library_share_its_quantised_signatures() {
+    let config = config();
+    let lib = library(&config);
+    let (items, faces) = items(4);
+    let Some(SourceItem::Frame(first)) = items.first() else { panic!("a frame first") };
+    let topology = Topology::from_shared(first.positions.len(), faces).unwrap();
+    let matched = |codebook: &Arc<strainmatch::codebook::Codebook>| {
+        let mut p = Pipeline::new(&topology, &config).unwrap();
+        strainmatch::batch::match_library(&mut p, codebook.clone(), &config).unwrap();
+        p
+    };
+    let (a, b) = (matched(&lib), matched(&lib));
+    let refs = |p: &Pipeline| p.frame_matcher().expect("a per-frame matcher").references().clone();
+    assert!(Arc::ptr_eq(&refs(&a), &refs(&b)), "one copy for two streams of the same library");
+    // Another library (even an equal copy) has its own, equal references.
+    let copy = Arc::new((*lib).clone());
+    let c = matched(&copy);
+    assert!(!Arc::ptr_eq(&refs(&a), &refs(&c)));
+    assert_eq!(*refs(&a), *refs(&c));
+    assert_eq!(*refs(&a), *strainmatch::batch::signature_references(&lib, &config).unwrap());
+    // The shared copy changes nothing in the events.
+    let inputs: Vec<Input> = items.iter().cloned().map(Input::from).collect();
+    assert_eq!(format!("{:?}", a.run(inputs.clone())), format!("{:?}", c.run(inputs)));
+}
