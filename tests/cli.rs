@@ -440,3 +440,28 @@ fn segment_with_a_library_gives_the_matches_of_a_replay() {
     assert_eq!(batch, replayed);
     assert!(batch.last().unwrap().contains(r#""best":[{"reference":"twist""#), "{:?}", batch.last());
 }
+
+#[test]
+fn similarity_without_explain_gives_the_matrix_of_similarity_with_explain() {
+    let tmp = tempfile::tempdir().unwrap();
+    let root = tmp.path();
+    for (name, kind) in [("a", MotionKind::BendTwo), ("b", MotionKind::Twist), ("c", MotionKind::BendBoth)] {
+        write_frames(
+            &root.join(name),
+            kind,
+            &MotionParams { frames: 16, around: 8, rings: 9, ..Default::default() },
+            0,
+        );
+    }
+    let plain = run(&["similarity", "a", "b", "c", "-o", "plain.csv"], root);
+    assert!(plain.status.success(), "{}", stderr(&plain));
+    let explained = run(&["similarity", "a", "b", "c", "-o", "explained.csv", "--explain", "e.json"], root);
+    assert!(explained.status.success(), "{}", stderr(&explained));
+    let read = |f: &str| std::fs::read(root.join(f)).unwrap();
+    assert_eq!(read("plain.csv"), read("explained.csv"));
+    // The explanation still holds every pair's aligned frames.
+    let e: serde_json::Value = serde_json::from_slice(&read("e.json")).unwrap();
+    let pairs = e["pairs"].as_array().expect("pairs");
+    assert_eq!(pairs.len(), 3);
+    assert!(pairs.iter().all(|p| !p["aligned"].as_array().expect("aligned").is_empty()), "{e}");
+}
