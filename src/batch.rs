@@ -502,12 +502,12 @@ pub fn signature_references(
     Ok(signature_settings_fit(codebook, config)?(codebook))
 }
 
+/// Quantises a library's signatures into matcher references.
+type QuantiseLibrary = fn(&Codebook) -> Arc<Vec<SignatureReference>>;
+
 /// Checks that `codebook`'s signatures were made as `config` makes them; then the function that quantises
 /// them into matcher references.
-fn signature_settings_fit(
-    codebook: &Codebook,
-    config: &Config,
-) -> Result<fn(&Codebook) -> Arc<Vec<SignatureReference>>, SignatureLibraryError> {
+fn signature_settings_fit(codebook: &Codebook, config: &Config) -> Result<QuantiseLibrary, SignatureLibraryError> {
     let Some(lib) = &codebook.signature else { return Err(SignatureLibraryError::NoSignatures) };
     let run = &config.signature;
     let key = |s: &SignatureSettings| {
