@@ -410,7 +410,8 @@ impl std::fmt::Debug for ClientFactory {
 impl ClientFactory {
     /// A client for the stream, registered with its owner worker.
     pub fn client(&self) -> ShardClient {
-        let (answers_in, answers) = crossbeam_channel::unbounded();
+        // A stream has one request in flight, answered once by each shard: `peers` answers at most.
+        let (answers_in, answers) = crossbeam_channel::bounded(self.peers);
         let message = ToWorker::Register { stream: self.stream, answers: answers_in };
         // A stopped worker shows at the first request.
         let _ = self.to_worker.send(ToWorkerBox(Box::new(message)));
@@ -479,7 +480,8 @@ where
     let references = spec.references.len();
     let (peers, workers, first) = (shape.peers(), shape.workers, shape.process * shape.workers);
     let channels: Vec<(Sender<ToWorkerBox>, Receiver<ToWorkerBox>)> =
-        (0..workers).map(|_| crossbeam_channel::unbounded()).collect();
+        // Per worker: each of its streams registers once and has one request in flight at a time.
+        (0..workers).map(|_| crossbeam_channel::bounded(2 * streams + 1)).collect();
     let receivers: Arc<Mutex<Vec<Option<Receiver<ToWorkerBox>>>>> =
         Arc::new(Mutex::new(channels.iter().map(|(_, r)| Some(r.clone())).collect()));
     let senders: Vec<Sender<ToWorkerBox>> = channels.into_iter().map(|(s, _)| s).collect();
