@@ -6,6 +6,9 @@
 //! ```text
 //! cargo run --release --example live_cluster -- --streams 64 --references 2000 --workers 2 --seconds 10
 //! cargo run --release --example live_cluster -- --library target/scale/lib.json.library-serial --workers 1
+//! # two processes (each reports its own streams):
+//! printf '127.0.0.1:27401\n127.0.0.1:27402\n' > hosts
+//! live_cluster --library L --processes 2 --process 1 --hostfile hosts & live_cluster --library L --processes 2 --process 0 --hostfile hosts
 //! ```
 //!
 //! The library is `--library FILE` (from `library build`, e.g. `scripts/scale-bench.sh 2000`) or built in
@@ -25,7 +28,6 @@ use rayon::prelude::*;
 use strainmatch::Config;
 use strainmatch::Event;
 use strainmatch::batch::{Keep, build_codebook, segment_frames};
-use strainmatch::cluster::Shape;
 use strainmatch::cluster::live::{ShardSpec, run_streams};
 use strainmatch::codebook::Codebook;
 use strainmatch::mesh::Frame;
@@ -117,7 +119,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .collect();
     let before_kb = memory_kb("VmRSS:");
 
-    let shape = Shape { workers, ..Shape::single() };
+    // A cluster of processes, as the CLI takes it: `--processes N --process I --hostfile FILE` (each process
+    // runs the streams its workers own and reports them).
+    let shape = strainmatch::cluster::ClusterArgs {
+        workers,
+        processes: number("--processes", 1.0)? as usize,
+        process: number("--process", 0.0)? as usize,
+        hostfile: arg(&args, "--hostfile").map(Into::into),
+        connect_timeout: 30.0,
+    }
+    .shape(0)?;
     let spec = (!shape.is_single()).then(|| -> Result<ShardSpec, Box<dyn std::error::Error>> {
         Ok(ShardSpec {
             references: strainmatch::batch::signature_references(&codebook, &config)?,
@@ -175,14 +186,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut latencies: Vec<f64> = results.iter().flat_map(|(_, r)| r.0.iter().copied()).collect();
     let key_frames: u64 = results.iter().map(|(_, r)| r.1).sum();
     let matches: u64 = results.iter().map(|(_, r)| r.2).sum();
+    let streams = results.len();
     latencies.sort_by(f64::total_cmp);
     let q = |p: f64| latencies.get(((latencies.len() as f64 - 1.0) * p).round() as usize).copied().unwrap_or(f64::NAN);
     let peak_kb = memory_kb("VmHWM:");
     println!(
-        "{streams} streams × {frames_per_stream} frames at {fps} fps, {} references, {workers} worker(s): \
+        "{}{streams} streams × {frames_per_stream} frames at {fps} fps, {} references, {workers} worker(s): \
          {matches} match events; after the first second, latency frame -> match p50 {:.2} ms, p99 {:.2} ms, max \
          {:.2} ms; {:.1} key frames/s per worker; {:.2} ms of CPU per live frame ({cpu:.1} s in {wall:.2} s); \
          peak RSS {} MB ({} MB before the streams)",
+        if shape.processes > 1 { format!("process {} of {}: ", shape.process, shape.processes) } else { String::new() },
         codebook.references.len(),
         q(0.5),
         q(0.99),
