@@ -131,7 +131,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     .shape(0)?;
     let spec = (!shape.is_single()).then(|| -> Result<ShardSpec, Box<dyn std::error::Error>> {
         Ok(ShardSpec {
-            references: strainmatch::batch::signature_references(&codebook, &config)?,
+            references: strainmatch::batch::shared_signature_references(&codebook, &config)?,
             decay: config.signature.live_decay,
         })
     });

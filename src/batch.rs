@@ -448,24 +448,19 @@ pub fn match_library(
     config: &Config,
 ) -> Result<(), LibraryMatchError> {
     if config.metric != Metric::Paper {
-        let matcher = FrameMatcher::new(
-            shared_signature_references(&codebook, config)?,
-            config.signature.live_decay,
-            config.matching.every,
-            config.matching.top,
-        );
-        pipeline.set_frame_matcher(matcher);
+        pipeline.set_frame_matcher(matcher_over(shared_signature_references(&codebook, config)?, config));
     }
     pipeline.set_codebook(codebook)?;
     Ok(())
 }
 
-/// [`signature_references`] of a shared library, built once per library in this process: every stream
-/// matched against the same `Arc<Codebook>` uses one copy (1 byte per bin and reference frame: 1.9 MB for
-/// 2,000 references of 40 frames, which 64 streams would otherwise hold 64 times). The cache holds the
-/// library weakly, and a library behind an `Arc` with a weak pointer cannot be changed in place
-/// (`Arc::get_mut` refuses, `Arc::make_mut` copies), so a hit is always the same, unchanged library.
-fn shared_signature_references(
+/// [`signature_references`] of a shared library, built once per library in this process: every stream (and
+/// the cluster's shards) matched against the same `Arc<Codebook>` uses one copy (1 byte per bin and
+/// reference frame: 1.9 MB for 2,000 references of 40 frames, which 64 streams would otherwise hold 64
+/// times). The cache holds the library weakly, and a library behind an `Arc` with a weak pointer cannot be
+/// changed in place (`Arc::get_mut` refuses, `Arc::make_mut` copies), so a hit is always the same,
+/// unchanged library.
+pub fn shared_signature_references(
     codebook: &Arc<Codebook>,
     config: &Config,
 ) -> Result<Arc<Vec<SignatureReference>>, SignatureLibraryError> {
@@ -485,12 +480,12 @@ fn shared_signature_references(
 
 /// The per-frame matcher over a library's signatures, for `config` (metric `signature` or `fused`).
 pub fn frame_matcher(codebook: &Codebook, config: &Config) -> Result<FrameMatcher, SignatureLibraryError> {
-    Ok(FrameMatcher::new(
-        signature_references(codebook, config)?,
-        config.signature.live_decay,
-        config.matching.every,
-        config.matching.top,
-    ))
+    Ok(matcher_over(signature_references(codebook, config)?, config))
+}
+
+/// The per-frame matcher over `references` with `config`'s `[signature]` and `[matching]` settings.
+fn matcher_over(references: Arc<Vec<SignatureReference>>, config: &Config) -> FrameMatcher {
+    FrameMatcher::new(references, config.signature.live_decay, config.matching.every, config.matching.top)
 }
 
 /// A library's signatures as matcher references; refused when they were made differently from `config`'s

@@ -268,7 +268,7 @@ fn run_streams(
     let spec = match &library {
         Some((codebook, _)) if !shape.is_single() && config.metric != strainmatch::config::Metric::Paper => {
             Some(ShardSpec {
-                references: strainmatch::batch::signature_references(codebook, config)?,
+                references: strainmatch::batch::shared_signature_references(codebook, config)?,
                 decay: config.signature.live_decay,
             })
         }

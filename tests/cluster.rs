@@ -3,10 +3,12 @@
 //! that cannot reach its peers, or meets a peer of another shape, fails with a clear error in bounded time.
 
 use std::fs;
-use std::net::TcpListener;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Output, Stdio};
+use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
+
+mod support;
+use support::{free_ports, wait_bounded};
 
 use strainmatch::batch::{build_codebook, segment_all, similarity};
 use strainmatch::cluster::{self, ClusterArgs, Shape};
@@ -100,29 +102,8 @@ fn an_item_that_fails_on_another_worker_fails_everywhere_with_its_message() {
     }
 }
 
-fn free_ports(n: usize) -> Vec<u16> {
-    let listeners: Vec<TcpListener> = (0..n).map(|_| TcpListener::bind("127.0.0.1:0").unwrap()).collect();
-    listeners.iter().map(|l| l.local_addr().unwrap().port()).collect()
-}
-
 fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_strainmatch"))
-}
-
-/// Waits at most `limit` for `child`; kills it and fails the test after that.
-fn wait_bounded(mut child: Child, limit: Duration) -> Output {
-    let start = Instant::now();
-    loop {
-        if child.try_wait().unwrap().is_some() {
-            return child.wait_with_output().unwrap();
-        }
-        if start.elapsed() > limit {
-            child.kill().ok();
-            let out = child.wait_with_output().unwrap();
-            panic!("process still running after {limit:?}: {}", String::from_utf8_lossy(&out.stderr));
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
 }
 
 /// Runs `args` (with `{out}` replaced by a directory of this shape) as a cluster of `processes` ×

@@ -8,10 +8,12 @@
 //! directories) gives each stream the log of its replay alone.
 
 use std::fs;
-use std::net::TcpListener;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
-use std::time::{Duration, Instant};
+use std::time::Duration;
+
+mod support;
+use support::{free_ports, wait_bounded};
 
 use strainmatch::rng::SplitMix64;
 use strainmatch::synth::{MotionKind, MotionParams, generate};
@@ -79,27 +81,6 @@ fn alone_matched(root: &Path, seqs: &[PathBuf], lib: &Path) -> Vec<Vec<u8>> {
         .collect()
 }
 
-fn free_ports(n: usize) -> Vec<u16> {
-    let listeners: Vec<TcpListener> = (0..n).map(|_| TcpListener::bind("127.0.0.1:0").unwrap()).collect();
-    listeners.iter().map(|l| l.local_addr().unwrap().port()).collect()
-}
-
-/// Waits at most `limit` for `child`; kills it and fails the test after that.
-fn wait_bounded(mut child: Child, limit: Duration) -> Output {
-    let start = Instant::now();
-    loop {
-        if child.try_wait().unwrap().is_some() {
-            return child.wait_with_output().unwrap();
-        }
-        if start.elapsed() > limit {
-            child.kill().ok();
-            let out = child.wait_with_output().unwrap();
-            panic!("process still running after {limit:?}: {}", String::from_utf8_lossy(&out.stderr));
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
-}
-
 /// Starts process `process` of a 2-process cluster described by `hosts`, running `args`.
 fn spawn_process(args: &[&str], hosts: &Path, process: usize) -> Child {
     Command::new(BIN)
@@ -111,6 +92,17 @@ fn spawn_process(args: &[&str], hosts: &Path, process: usize) -> Child {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap()
+}
+
+/// Runs `args` as a cluster of 2 processes on fresh ports (host file in `dir`); both must succeed within a
+/// minute.
+fn run_two_processes(args: &[&str], dir: &Path) {
+    let hosts = hostfile(dir);
+    let children: Vec<Child> = (0..2).map(|p| spawn_process(args, &hosts, p)).collect();
+    for child in children {
+        let o = wait_bounded(child, Duration::from_secs(60));
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
 }
 
 fn hostfile(dir: &Path) -> PathBuf {
@@ -204,16 +196,11 @@ fn sharded_references_on_two_and_three_workers_and_two_processes_give_each_strea
     assert_eq!(logs(&events, &seqs[1..2]), reference[1..2]);
     // Two processes over localhost, each writing the logs of its own streams into the same directory.
     let events = tmp.path().join("events-2p");
-    let hosts = hostfile(tmp.path());
     let mut args = vec!["replay"];
     args.extend(seqs.iter().map(|p| s(p)));
     args.extend(["--library", s(&lib), "--events-dir", s(&events)]);
     args.extend(COMMON);
-    let children: Vec<Child> = (0..2).map(|p| spawn_process(&args, &hosts, p)).collect();
-    for child in children {
-        let o = wait_bounded(child, Duration::from_secs(60));
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    }
+    run_two_processes(&args, tmp.path());
     assert_eq!(logs(&events, &seqs), reference, "2 processes");
 }
 
@@ -252,12 +239,7 @@ fn a_killed_process_stops_its_peer_and_the_restarted_cluster_resumes_every_log()
     }
     assert!(partial >= 1, "no kill landed mid-stream");
     assert!(lost >= 1, "the survivor never noticed its lost peer");
-    let hosts = hostfile(tmp.path());
-    let children: Vec<Child> = (0..2).map(|p| spawn_process(&args, &hosts, p)).collect();
-    for child in children {
-        let o = wait_bounded(child, Duration::from_secs(60));
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    }
+    run_two_processes(&args, tmp.path());
     assert_eq!(logs(&events, &seqs), reference, "after {partial} mid-stream kills");
 }
 

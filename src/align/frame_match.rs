@@ -166,9 +166,9 @@ impl ShardScorer {
         Ok(())
     }
 
-    /// Updates every alignment of the shard with the quantised live `query` and appends the matches, as
-    /// `(global index, match)`, to `out`; with `best`, only the `best` lowest ones, in [`best_first`] order.
-    pub fn score(&mut self, query: &[u8], best: Option<usize>, out: &mut Vec<(usize, SubsequenceMatch)>) {
+    /// Updates every alignment of the shard with the quantised live `query` and appends its `best` lowest
+    /// matches, as `(global index, match)` in [`best_first`] order, to `out`.
+    pub fn score(&mut self, query: &[u8], best: usize, out: &mut Vec<(usize, SubsequenceMatch)>) {
         let from = out.len();
         let (first, stride) = (self.first, self.stride);
         for (k, state) in self.states.iter_mut().enumerate() {
@@ -181,18 +181,40 @@ impl ShardScorer {
             }
         }
         self.pushed += 1;
-        if let Some(best) = best {
-            // `best_first` is a total order (indices differ), so selecting the best then sorting them gives
-            // exactly the head of a full sort, in O(n) rather than O(n log n) for thousands of references.
-            let part = &mut out[from..];
-            if best > 0 && part.len() > best {
-                part.select_nth_unstable_by(best - 1, best_first);
-            }
-            let keep = part.len().min(best);
-            part[..keep].sort_by(best_first);
-            out.truncate(from + keep);
-        }
+        keep_best(out, from, best);
     }
+}
+
+/// Keeps of `out[from..]` only its `best` lowest matches, in [`best_first`] order: a shard's own scores, or
+/// every shard's best merged into the library's. `best_first` is a total order (indices differ), so selecting
+/// the best then sorting them gives exactly the head of a full sort, in O(n) rather than O(n log n) for
+/// thousands of references.
+pub fn keep_best(out: &mut Vec<(usize, SubsequenceMatch)>, from: usize, best: usize) {
+    let part = &mut out[from..];
+    if best > 0 && part.len() > best {
+        part.select_nth_unstable_by(best - 1, best_first);
+    }
+    let keep = part.len().min(best);
+    part[..keep].sort_by(best_first);
+    out.truncate(from + keep);
+}
+
+/// Deals `items` (one per reference, in library order) to `peers` shards as [`ShardScorer`] holds them:
+/// reference `i` goes to shard `i % peers`, at place `i / peers`.
+pub fn split_by_shard<T>(items: Vec<T>, peers: usize) -> Vec<Vec<T>> {
+    let mut parts: Vec<Vec<T>> = (0..peers).map(|_| Vec::new()).collect();
+    for (i, item) in items.into_iter().enumerate() {
+        parts[i % peers].push(item);
+    }
+    parts
+}
+
+/// The inverse of [`split_by_shard`]: the `n` items of the library, in library order, from every shard's
+/// part (in shard order); an error names the first shard that lacks one.
+pub fn join_shards<T>(parts: Vec<Vec<T>>, n: usize) -> Result<Vec<T>, String> {
+    let peers = parts.len();
+    let mut parts: Vec<std::vec::IntoIter<T>> = parts.into_iter().map(Vec::into_iter).collect();
+    (0..n).map(|i| parts[i % peers].next().ok_or_else(|| format!("shard {} lacks reference {i}", i % peers))).collect()
 }
 
 /// The order of matches: lowest decayed cost first (every reference has the same weight), ties to the lower
@@ -294,11 +316,6 @@ impl FrameMatcher {
         &self.references
     }
 
-    /// How many matches an event lists.
-    pub fn top(&self) -> usize {
-        self.top
-    }
-
     /// What a checkpoint keeps. A remote matcher fetches its alignments from the shards; a lost cluster is a
     /// crash (panics with the reason).
     pub fn state(&self) -> FrameMatcherState {
@@ -361,7 +378,7 @@ impl FrameMatcher {
         quantised(signature, &mut self.query);
         self.scores.clear();
         match &mut self.scores_from {
-            Scores::Local(s) => s.score(&self.query, Some(self.top), &mut self.scores),
+            Scores::Local(s) => s.score(&self.query, self.top, &mut self.scores),
             Scores::Remote(r) => r
                 .score(self.pushed, &self.query, self.top, &mut self.scores)
                 .unwrap_or_else(|e| panic!("cluster: cannot score live frame {frame}: {e}")),
@@ -439,21 +456,18 @@ mod tests {
             out.clear();
             for s in &mut self.0 {
                 assert_eq!(s.pushed(), position);
-                s.score(query, Some(best), out);
+                s.score(query, best, out);
             }
-            out.sort_by(best_first);
-            out.truncate(best);
+            keep_best(out, 0, best);
             Ok(())
         }
         fn snapshot(&self, _position: u64) -> Result<Vec<LiveSubsequence>, String> {
-            let peers = self.0.len();
             let n: usize = self.0.iter().map(|s| s.states().len()).sum();
-            Ok((0..n).map(|i| self.0[i % peers].states()[i / peers].clone()).collect())
+            join_shards(self.0.iter().map(|s| s.states().to_vec()).collect(), n)
         }
         fn restore(&mut self, position: u64, states: Vec<LiveSubsequence>) -> Result<(), String> {
-            let peers = self.0.len();
-            for (w, shard) in self.0.iter_mut().enumerate() {
-                let mine = states.iter().skip(w).step_by(peers).cloned().collect();
+            let parts = split_by_shard(states, self.0.len());
+            for (shard, mine) in self.0.iter_mut().zip(parts) {
                 shard.restore(position, mine)?;
             }
             Ok(())

@@ -41,7 +41,9 @@ use timely::worker::Worker;
 
 use super::{ClusterError, Shape, join_workers, peer_lost, start_workers};
 use crate::align::dtw::{LiveSubsequence, SubsequenceMatch};
-use crate::align::frame_match::{RemoteScores, ShardScorer, SignatureReference, best_first};
+use crate::align::frame_match::{
+    RemoteScores, ShardScorer, SignatureReference, join_shards, keep_best, split_by_shard,
+};
 
 /// What the shards need: the library's references and the matcher's settings.
 #[derive(Debug, Clone)]
@@ -98,18 +100,9 @@ pub struct ShardClient {
     stream: u32,
     peers: usize,
     references: usize,
-    to_worker: Sender<ToWorkerBox>,
+    to_worker: Sender<ToWorker>,
     answers: Receiver<(u32, Answer)>,
     wake: Thread,
-}
-
-/// [`ToWorker`] behind a box so that the channel's element stays small; `Debug` for the client.
-struct ToWorkerBox(Box<ToWorker>);
-
-impl std::fmt::Debug for ToWorkerBox {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str("ToWorker")
-    }
 }
 
 fn encode<T: Serialize>(value: &T) -> Vec<u8> {
@@ -118,7 +111,7 @@ fn encode<T: Serialize>(value: &T) -> Vec<u8> {
 
 impl ShardClient {
     fn send(&self, message: ToWorker) -> Result<(), String> {
-        self.to_worker.send(ToWorkerBox(Box::new(message))).map_err(|_| "the owner worker has stopped".to_string())?;
+        self.to_worker.send(message).map_err(|_| "the owner worker has stopped".to_string())?;
         self.wake.unpark();
         Ok(())
     }
@@ -158,8 +151,7 @@ impl RemoteScores for ShardClient {
             };
             out.extend(part.into_iter().map(|(i, m)| (i as usize, m)));
         }
-        out.sort_by(best_first);
-        out.truncate(best);
+        keep_best(out, 0, best);
         Ok(())
     }
 
@@ -169,26 +161,18 @@ impl RemoteScores for ShardClient {
             target: None,
             request: encode(&Request::Snapshot { position }),
         })?;
-        let mut shards: Vec<std::vec::IntoIter<LiveSubsequence>> = Vec::with_capacity(self.peers);
+        let mut parts = Vec::with_capacity(self.peers);
         for answer in self.gather()? {
             let Answer::States(states) = answer else {
                 return Err("a shard answered a snapshot with something else".into());
             };
-            shards.push(states.into_iter());
+            parts.push(states);
         }
-        // Reference i lives on shard i % peers, at place i / peers.
-        (0..self.references)
-            .map(|i| {
-                shards[i % self.peers].next().ok_or_else(|| format!("shard {} lacks reference {i}", i % self.peers))
-            })
-            .collect()
+        join_shards(parts, self.references)
     }
 
     fn restore(&mut self, position: u64, states: Vec<LiveSubsequence>) -> Result<(), String> {
-        let mut parts: Vec<Vec<LiveSubsequence>> = (0..self.peers).map(|_| Vec::new()).collect();
-        for (i, s) in states.into_iter().enumerate() {
-            parts[i % self.peers].push(s);
-        }
+        let parts = split_by_shard(states, self.peers);
         let requests = parts.into_iter().map(|states| encode(&Request::Restore { position, states })).collect();
         self.send(ToWorker::SendEach { stream: self.stream, requests })?;
         for answer in self.gather()? {
@@ -227,7 +211,7 @@ impl Shard {
                     ));
                 }
                 self.scores.clear();
-                scorer.score(&query, Some(best as usize), &mut self.scores);
+                scorer.score(&query, best as usize, &mut self.scores);
                 Answer::Scores(self.scores.iter().map(|&(i, m)| (i as u32, m)).collect())
             }
             Request::Snapshot { position } => {
@@ -254,13 +238,13 @@ impl Shard {
     }
 }
 
-/// Bytes this worker's requests and answers put on the wire (shared with the stream threads' summary).
+/// Bytes a worker's requests and answers put on the wire, read by [`run_streams`] for its summary.
 #[derive(Debug, Default)]
-pub struct LiveTraffic {
+struct LiveTraffic {
     /// Request bytes sent to other workers.
-    pub request_bytes: AtomicU64,
+    request_bytes: AtomicU64,
     /// Answer bytes sent to other workers.
-    pub answer_bytes: AtomicU64,
+    answer_bytes: AtomicU64,
 }
 
 /// Serves the shards on this worker until every stream of the cluster has ended: takes its streams'
@@ -268,7 +252,7 @@ pub struct LiveTraffic {
 fn serve(
     worker: &mut Worker,
     spec: ShardSpec,
-    local: Receiver<ToWorkerBox>,
+    local: Receiver<ToWorker>,
     traffic: &LiveTraffic,
 ) -> Result<(), ClusterError> {
     let (me, peers) = (worker.index(), worker.peers());
@@ -317,7 +301,7 @@ fn serve(
         if let Some(handle) = input.as_mut() {
             loop {
                 match local.try_recv() {
-                    Ok(ToWorkerBox(message)) => match *message {
+                    Ok(message) => match message {
                         ToWorker::Register { stream, answers } => {
                             routes.insert(stream, answers);
                         }
@@ -397,7 +381,7 @@ pub struct ClientFactory {
     stream: u32,
     peers: usize,
     references: usize,
-    to_worker: Sender<ToWorkerBox>,
+    to_worker: Sender<ToWorker>,
     wake: Thread,
 }
 
@@ -414,7 +398,7 @@ impl ClientFactory {
         let (answers_in, answers) = crossbeam_channel::bounded(self.peers);
         let message = ToWorker::Register { stream: self.stream, answers: answers_in };
         // A stopped worker shows at the first request.
-        let _ = self.to_worker.send(ToWorkerBox(Box::new(message)));
+        let _ = self.to_worker.send(message);
         ShardClient {
             stream: self.stream,
             peers: self.peers,
@@ -479,12 +463,12 @@ where
     };
     let references = spec.references.len();
     let (peers, workers, first) = (shape.peers(), shape.workers, shape.process * shape.workers);
-    let channels: Vec<(Sender<ToWorkerBox>, Receiver<ToWorkerBox>)> =
+    let channels: Vec<(Sender<ToWorker>, Receiver<ToWorker>)> =
         // Per worker: each of its streams registers once and has one request in flight at a time.
         (0..workers).map(|_| crossbeam_channel::bounded(2 * streams + 1)).collect();
-    let receivers: Arc<Mutex<Vec<Option<Receiver<ToWorkerBox>>>>> =
+    let receivers: Arc<Mutex<Vec<Option<Receiver<ToWorker>>>>> =
         Arc::new(Mutex::new(channels.iter().map(|(_, r)| Some(r.clone())).collect()));
-    let senders: Vec<Sender<ToWorkerBox>> = channels.into_iter().map(|(s, _)| s).collect();
+    let senders: Vec<Sender<ToWorker>> = channels.into_iter().map(|(s, _)| s).collect();
     let traffic: Arc<Vec<LiveTraffic>> = Arc::new((0..workers).map(|_| LiveTraffic::default()).collect());
     let (threads_in, threads) = crossbeam_channel::bounded::<(usize, Thread)>(workers);
     let worker_traffic = Arc::clone(&traffic);
