@@ -108,13 +108,13 @@ fn farthest_point(
     progress: Option<&ProgressFn<'_>>,
     stats: &mut CacheStats,
 ) -> (Vec<usize>, Vec<Vec<f64>>) {
-    let (graphs, classes, prototypes) = (class_of.len(), set.len(), wanted);
+    let (graphs, classes) = (class_of.len(), set.len());
     let mut rng = SplitMix64::new(seed);
     let first_graph = rng.below(graphs as u64) as usize;
     let mut chosen = vec![class_of[first_graph]];
     let mut columns: Vec<Vec<f64>> = Vec::new();
     let mut min_d = vec![f64::INFINITY; classes];
-    let total = prototypes.min(classes) * classes;
+    let total = wanted.min(classes) * classes;
     let mut done_before = 0usize;
     loop {
         let q = *chosen.last().unwrap_or(&0);
@@ -139,7 +139,7 @@ fn farthest_point(
             *m = m.min(d);
         }
         columns.push(column);
-        if chosen.len() >= prototypes {
+        if chosen.len() >= wanted {
             break;
         }
         let (next, far) = min_d.iter().enumerate().fold((0, -1.0), |b, (c, &d)| if d > b.1 { (c, d) } else { b });
