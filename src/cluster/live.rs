@@ -9,6 +9,8 @@
 //! partial lists and the stream merges them in [`best_first`] order, which is the library's best `top`
 //! exactly, so every event is byte-identical to the single-process run.
 //!
+//! [`best_first`]: crate::align::frame_match::best_first
+//!
 //! A checkpoint stays the stream's own and complete: when the stream saves, its client fetches every
 //! shard's alignments for that stream ([`RemoteScores::snapshot`]) and the checkpoint holds them in library
 //! order, as a single-process checkpoint does; on resume they go back to the shards
@@ -68,7 +70,8 @@ enum Request {
 /// A shard's answer.
 #[derive(Debug, Serialize, Deserialize)]
 enum Answer {
-    /// The shard's best matches, `(global reference index, match)`, in [`best_first`] order.
+    /// The shard's best matches, `(global reference index, match)`, in
+    /// [`best_first`](crate::align::frame_match::best_first) order.
     Scores(Vec<(u32, SubsequenceMatch)>),
     /// The shard's alignments, in its reference order.
     States(Vec<LiveSubsequence>),
